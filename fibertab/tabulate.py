@@ -1,0 +1,253 @@
+"""Sampling a model into a table: on an OpenCL device in chunks, or with the NumPy reference."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fibertab.axes import ANGLE_AXES, HEIGHT_AXIS, STORAGE_ORDER, Axis, angle_axis, height_axis
+from fibertab.errors import KernelError, ParameterError
+from fibertab.models import get_model
+from fibertab.models.base import Model, Params, check_height
+from fibertab.opencl import QuadratureRule, Runtime, get_runtime
+
+QUANTITIES = ("intensity", "brdf")
+PRECISIONS = {"float": np.float32, "half": np.float16}
+
+DEFAULT_ANGLE_RESOLUTION = 32
+DEFAULT_HEIGHTS = 9
+#: cells per kernel launch: bounds the device and staging memory of an export
+DEFAULT_CHUNK = 1 << 20
+
+Progress = Callable[[int], None]
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """What to tabulate: a model with its parameters, the axes, the quantity and precision."""
+
+    model: str
+    params: Params
+    axes: tuple[Axis, ...]  # θ_L, φ_L, θ_V, φ_E, then H for 5-D tables
+    quantity: str = "intensity"
+    precision: str = "float"
+    #: the fixed H of a 4-D hast2006 table
+    fixed_height: float | None = None
+    channels: tuple[str, ...] = field(default=("diffuse", "specular"))
+
+    def __post_init__(self) -> None:
+        model = get_model(self.model)
+        if not isinstance(self.params, model.params_type):
+            raise ParameterError(f"{self.model} takes {model.params_type.__name__} parameters")
+        if self.quantity not in QUANTITIES:
+            raise ParameterError(f"unknown quantity {self.quantity!r}; choose one of: {', '.join(QUANTITIES)}")
+        if self.precision not in PRECISIONS:
+            raise ParameterError(f"unknown precision {self.precision!r}; choose one of: {', '.join(PRECISIONS)}")
+        names = tuple(a.name for a in self.axes)
+        expected = ANGLE_AXES + ((HEIGHT_AXIS,) if model.has_height and self.fixed_height is None else ())
+        if names != expected:
+            raise ParameterError(f"a {self.model} table has the axes {expected}; got {names}")
+        if self.fixed_height is not None:
+            if not model.has_height:
+                raise ParameterError(f"model {self.model} has no topology height H to fix")
+            object.__setattr__(self, "fixed_height", check_height(self.fixed_height))
+
+    @property
+    def model_obj(self) -> Model:
+        return get_model(self.model)
+
+    def axis(self, name: str) -> Axis:
+        for a in self.axes:
+            if a.name == name:
+                return a
+        raise KeyError(name)
+
+    @property
+    def has_height_axis(self) -> bool:
+        return any(a.name == HEIGHT_AXIS for a in self.axes)
+
+    @property
+    def heights(self) -> NDArray[np.float64]:
+        """The H of each height slice (one slice for 4-D tables)."""
+        if self.has_height_axis:
+            return self.axis(HEIGHT_AXIS).samples
+        return np.array([self.fixed_height if self.fixed_height is not None else 0.0])
+
+    @property
+    def storage_shape(self) -> tuple[int, int, int, int, int]:
+        """(n_H, n_θL, n_θV, n_φL, n_φE): the cells in the order they are stored."""
+        return (self.heights.size, self.axis("theta_l").count, self.axis("theta_v").count,
+                self.axis("phi_l").count, self.axis("phi_e").count)
+
+    @property
+    def cells(self) -> int:
+        return math.prod(self.storage_shape)
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        """(height, width) of the EXR image: rows (H, θ_L, θ_V), columns (φ_L, φ_E)."""
+        nh, ntl, ntv, npl, npe = self.storage_shape
+        return nh * ntl * ntv, npl * npe
+
+    @property
+    def folded(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.axes if a.folded)
+
+    @property
+    def dtype(self) -> type:
+        return PRECISIONS[self.precision]
+
+
+def make_spec(
+    model: str = "hast2006", params: Params | dict | None = None, *,
+    theta_l: int = DEFAULT_ANGLE_RESOLUTION, phi_l: int = DEFAULT_ANGLE_RESOLUTION,
+    theta_v: int = DEFAULT_ANGLE_RESOLUTION, phi_e: int = DEFAULT_ANGLE_RESOLUTION,
+    heights: int = DEFAULT_HEIGHTS, height: float | None = None,
+    quantity: str = "intensity", precision: str = "float", fold: bool = False,
+) -> TableSpec:
+    """A :class:`TableSpec` with uniform axes: cell-centred angles and H nodes on [0, √3].
+
+    ``height`` fixes H (a 4-D table); ``fold`` stores only θ_L ≥ 0 and φ_L ≥ 0 (MODEL.md §8.1),
+    which needs even θ_L and φ_L resolutions.
+    """
+    m = get_model(model)
+    if params is None:
+        params = m.params_type()
+    elif isinstance(params, dict):
+        params = m.params_type.from_mapping(params, model)
+    axes = [angle_axis("theta_l", theta_l, folded=fold), angle_axis("phi_l", phi_l, folded=fold),
+            angle_axis("theta_v", theta_v), angle_axis("phi_e", phi_e)]
+    if m.has_height and height is None:
+        axes.append(height_axis(heights))
+    return TableSpec(model, params, tuple(axes), quantity, precision, height)
+
+
+@dataclass
+class Tabulated:
+    """The two channels of a tabulated spec, each an image in storage order (rows × columns)."""
+
+    spec: TableSpec
+    channels: dict[str, NDArray]
+    device: str
+
+
+def _kernel_defines(spec: TableSpec) -> dict[str, object]:
+    model = spec.model_obj
+    defines: dict[str, object] = dict(model.kernel_options(spec.params))
+    defines["FT_BRDF"] = int(spec.quantity == "brdf")
+    defines.update(QuadratureRule.for_exponent(model.kernel_args(spec.params)[0]).options())
+    return defines
+
+
+def tabulate(
+    spec: TableSpec, runtime: Runtime | None = None, *, chunk: int = DEFAULT_CHUNK,
+    progress: Progress | None = None,
+) -> Tabulated:
+    """Sample ``spec`` on an OpenCL device.
+
+    The kernel runs over ``chunk`` cells at a time, each chunk copied into the final arrays, so
+    peak memory is the output plus one chunk. ``progress(cells_done)`` is called after each chunk.
+    """
+    import pyopencl as cl
+
+    rt = runtime if runtime is not None else get_runtime()
+    model = spec.model_obj
+    prg = rt.program(model.name, _kernel_defines(spec))
+    n, p0, p1 = model.kernel_args(spec.params)
+    nh, ntl, ntv, npl, npe = spec.storage_shape
+    total = spec.cells
+    mf = cl.mem_flags
+    f32 = np.float32
+    consts = [cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(v, dtype=f32))
+              for v in (spec.axis("theta_l").samples, spec.axis("phi_l").samples,
+                        spec.axis("theta_v").samples, spec.axis("phi_e").samples, spec.heights)]
+    chunk = max(1, min(int(chunk), total))
+    out = {c: np.empty(total, dtype=spec.dtype) for c in spec.channels}
+    staging = {c: np.empty(chunk, dtype=f32) for c in spec.channels}
+    dev = {c: cl.Buffer(rt.ctx, mf.WRITE_ONLY, size=chunk * 4) for c in spec.channels}
+    knl = cl.Kernel(prg, "ft_tabulate")
+    try:
+        for offset in range(0, total, chunk):
+            count = min(chunk, total - offset)
+            knl(rt.queue, (count,), None, *consts,
+                np.int32(ntl), np.int32(npl), np.int32(ntv), np.int32(npe),
+                np.int64(offset), np.int32(count), f32(n), f32(p0), f32(p1),
+                dev["diffuse"], dev["specular"])
+            for c in spec.channels:
+                cl.enqueue_copy(rt.queue, staging[c][:count], dev[c], is_blocking=True)
+                out[c][offset:offset + count] = staging[c][:count]
+            if progress is not None:
+                progress(count)
+    except cl.Error as exc:
+        raise KernelError(f"the {model.name} kernel failed on {rt.info.name}: {exc}") from None
+    finally:
+        for b in list(dev.values()) + consts:
+            b.release()
+    shape = spec.image_shape
+    return Tabulated(spec, {c: v.reshape(shape) for c, v in out.items()}, rt.info.name)
+
+
+def storage_grid(spec: TableSpec) -> tuple[NDArray[np.float64], ...]:
+    """(θ_L, φ_L, θ_V, φ_E, H) of every cell, each shaped like the storage array."""
+    h = spec.heights
+    tl, tv = spec.axis("theta_l").samples, spec.axis("theta_v").samples
+    pl, pe = spec.axis("phi_l").samples, spec.axis("phi_e").samples
+    H, TL, TV, PL, PE = np.meshgrid(h, tl, tv, pl, pe, indexing="ij")
+    return TL, PL, TV, PE, H
+
+
+def tabulate_reference(spec: TableSpec, *, chunk: int = 1 << 14) -> Tabulated:
+    """Sample ``spec`` with the float64 NumPy reference (slow; for tests and benchmarks)."""
+    model = spec.model_obj
+    grids = [g.ravel() for g in storage_grid(spec)]
+    out = {c: np.empty(spec.cells, dtype=np.float64) for c in spec.channels}
+    for s in range(0, spec.cells, chunk):
+        sl = slice(s, s + chunk)
+        d, sp = model.evaluate(*(g[sl] for g in grids), params=spec.params, quantity=spec.quantity)
+        out["diffuse"][sl], out["specular"][sl] = d, sp
+    shape = spec.image_shape
+    return Tabulated(spec, {c: v.reshape(shape) for c, v in out.items()}, "numpy-reference")
+
+
+def evaluate_cl(
+    model: str, theta_l: ArrayLike, phi_l: ArrayLike, theta_v: ArrayLike, phi_e: ArrayLike,
+    H: ArrayLike = 0.0, params: Params | None = None, quantity: str = "intensity",
+    runtime: Runtime | None = None,
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """The model's OpenCL kernel at arbitrary points (float32), shaped like the inputs."""
+    import pyopencl as cl
+
+    m = get_model(model)
+    params = m.params_type() if params is None else params
+    rt = runtime if runtime is not None else get_runtime()
+    spec_like = TableSpec.__new__(TableSpec)  # only the fields _kernel_defines reads
+    object.__setattr__(spec_like, "model", model)
+    object.__setattr__(spec_like, "params", params)
+    object.__setattr__(spec_like, "quantity", quantity)
+    prg = rt.program(m.name, _kernel_defines(spec_like))
+    arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float32) for x in (theta_l, phi_l, theta_v, phi_e, H)))
+    shape = arrays[0].shape
+    count = int(np.prod(shape))
+    if count == 0:
+        return np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+    mf = cl.mem_flags
+    ins = [cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(a).ravel())
+           for a in arrays]
+    outs = [cl.Buffer(rt.ctx, mf.WRITE_ONLY, size=count * 4) for _ in range(2)]
+    n, p0, p1 = m.kernel_args(params)
+    f32 = np.float32
+    cl.Kernel(prg, "ft_evaluate")(rt.queue, (count,), None, *ins, np.int32(count), f32(n), f32(p0), f32(p1), *outs)
+    res = [np.empty(count, np.float32) for _ in range(2)]
+    for r, b in zip(res, outs):
+        cl.enqueue_copy(rt.queue, r, b, is_blocking=True)
+    for b in ins + outs:
+        b.release()
+    return res[0].reshape(shape), res[1].reshape(shape)
+
+
+def storage_index_order() -> Sequence[str]:
+    return STORAGE_ORDER
