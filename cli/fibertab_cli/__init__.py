@@ -1,0 +1,1 @@
+"""The ``fibertab`` command line (installed as the ``fibertab`` script)."""

@@ -1,0 +1,3 @@
+from fibertab_cli.main import main
+
+main()

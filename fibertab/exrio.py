@@ -1,0 +1,204 @@
+"""Reading and writing table files (the one module that owns OpenEXR I/O).
+
+A table is one single-part scanline EXR with two channels, ``diffuse`` and ``specular``, and a
+string attribute ``fibertab`` holding the JSON document of :mod:`fibertab.schema`; a few typed
+``fibertab:*`` attributes mirror the essentials for tools that only show headers.
+
+Writes are atomic: the file is written under a temporary name in the target folder and renamed
+into place only when complete, so an interrupted export never leaves a partial file under the
+final name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fibertab import __version__
+from fibertab.axes import Axis
+from fibertab.errors import CorruptFileError, ForeignFileError, TableFileError
+from fibertab.schema import JSON_ATTRIBUTE, build, dumps, loads
+
+EXR_MAGIC = b"\x76\x2f\x31\x01"
+TMP_PREFIX = ".fibertab-partial-"
+
+
+@dataclass
+class TableFile:
+    """A table as stored: its JSON document, axes and channel images (rows × columns)."""
+
+    path: Path
+    meta: dict[str, Any]
+    axes: list[Axis]
+    channels: dict[str, NDArray]
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(a.count for a in self.axes)
+
+
+def _openexr() -> Any:
+    import OpenEXR
+
+    return OpenEXR
+
+
+def typed_attributes(doc: dict[str, Any]) -> dict[str, Any]:
+    """The typed mirrors of the essentials, for header viewers such as exrheader."""
+    axes = doc["axes"]
+    attrs: dict[str, Any] = {
+        "fibertab:format_version": int(doc["format_version"]),
+        "fibertab:model": str(doc["model"]["name"]),
+        "fibertab:quantity": str(doc["quantity"]),
+        "fibertab:axes": ",".join(a["name"] for a in axes),
+        "fibertab:shape": "x".join(str(a["count"]) for a in axes),
+        "fibertab:folded": ",".join(doc["symmetry"]["folded"]) or "none",
+        "fibertab:generator": f"fibertab {doc['generator']['version']}",
+    }
+    for k, v in doc["model"]["parameters"].items():
+        attrs[f"fibertab:param:{k}"] = v if isinstance(v, str) else (int(v) if isinstance(v, bool) else float(v))
+    for k, v in doc.get("fixed", {}).items():
+        attrs[f"fibertab:fixed:{k}"] = float(v)
+    attrs["comments"] = (f"fibertab table of {doc['model']['name']} ({doc['quantity']}); "
+                         f"axes {attrs['fibertab:axes']} = {attrs['fibertab:shape']}; "
+                         "the JSON attribute 'fibertab' describes it fully (docs/FORMAT.md)")
+    return attrs
+
+
+def check_writable(path: str | os.PathLike[str], overwrite: bool) -> Path:
+    """Refuse an output path before any work is done: missing folder, or existing file."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise TableFileError(f"the output folder '{folder}' does not exist")
+    if path.is_dir():
+        raise TableFileError(f"'{path}' is a folder, not a file name")
+    if path.exists() and not overwrite:
+        raise TableFileError(f"'{path}' exists; pass --force (overwrite=True) to replace it")
+    if not os.access(folder, os.W_OK):
+        raise TableFileError(f"the output folder '{folder}' is not writable")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_path(path: Path, overwrite: bool) -> Iterator[Path]:
+    """A temporary path next to ``path``, renamed to ``path`` when the block completes.
+
+    On any exception (KeyboardInterrupt and SystemExit included) the temporary file is removed.
+    Without ``overwrite`` the final rename refuses to replace a file that appeared meanwhile.
+    """
+    fd, tmp_name = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=".exr", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            try:
+                os.link(tmp, path)  # fails if path exists: no silent overwrite
+            except FileExistsError:
+                raise TableFileError(f"'{path}' appeared during the export; not overwritten") from None
+            except OSError:
+                if path.exists():
+                    raise TableFileError(f"'{path}' appeared during the export; not overwritten") from None
+                os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+def write_table(path: str | os.PathLike[str], tab: Any, *, overwrite: bool = False,
+                compression: str = "zip") -> Path:
+    """Write a :class:`~fibertab.tabulate.Tabulated` table to ``path`` atomically."""
+    OpenEXR = _openexr()
+    path = check_writable(path, overwrite)
+    spec = tab.spec
+    height, width = spec.image_shape
+    doc = build(spec, tab.device, __version__, spec.precision, width, height)
+    comp = {"zip": OpenEXR.ZIP_COMPRESSION, "none": OpenEXR.NO_COMPRESSION,
+            "piz": OpenEXR.PIZ_COMPRESSION}[compression]
+    header = {"compression": comp, "type": OpenEXR.scanlineimage, JSON_ATTRIBUTE: dumps(doc)}
+    header.update(typed_attributes(doc))
+    channels = {}
+    for name in spec.channels:
+        img = np.ascontiguousarray(tab.channels[name]).reshape(height, width)
+        if img.dtype != spec.dtype:
+            img = img.astype(spec.dtype)
+        channels[name] = img
+    with atomic_path(path, overwrite) as tmp:
+        try:
+            OpenEXR.File(header, channels).write(str(tmp))
+        except Exception as exc:  # OpenEXR's own errors are plain RuntimeErrors
+            raise TableFileError(f"writing '{path}' failed: {exc}") from None
+    return path
+
+
+def _sniff(path: Path) -> None:
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except FileNotFoundError:
+        raise TableFileError(f"'{path}' does not exist") from None
+    except IsADirectoryError:
+        raise TableFileError(f"'{path}' is a folder, not a table file") from None
+    except OSError as exc:
+        raise TableFileError(f"cannot read '{path}': {exc.strerror}") from None
+    if magic != EXR_MAGIC:
+        raise ForeignFileError(f"'{path}' is not an OpenEXR file")
+
+
+def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The checked JSON document of a table file, without reading its pixels."""
+    OpenEXR = _openexr()
+    path = Path(path)
+    _sniff(path)
+    try:
+        f = OpenEXR.File(str(path), header_only=True)
+        header = f.header()
+    except Exception as exc:
+        raise CorruptFileError(f"'{path}' is a damaged OpenEXR file: {exc}") from None
+    if JSON_ATTRIBUTE not in header:
+        raise ForeignFileError(
+            f"'{path}' is an OpenEXR image but not a fibertab table (it has no '{JSON_ATTRIBUTE}' attribute)")
+    doc = loads(header[JSON_ATTRIBUTE], str(path))
+    lo, hi = header["dataWindow"]
+    width, height = int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)
+    if (width, height) != (doc["layout"]["width"], doc["layout"]["height"]):
+        raise CorruptFileError(
+            f"'{path}': the image is {width} x {height} pixels but its axes describe "
+            f"{doc['layout']['width']} x {doc['layout']['height']}")
+    names = sorted(c.name for c in header["channels"])
+    if names != ["diffuse", "specular"]:
+        raise CorruptFileError(f"'{path}': the channels are {names}, not diffuse and specular")
+    return doc
+
+
+def read_table(path: str | os.PathLike[str]) -> TableFile:
+    """Read and check a table file: header first, then (only if it is sound) the pixels."""
+    OpenEXR = _openexr()
+    path = Path(path)
+    doc = read_header(path)
+    try:
+        f = OpenEXR.File(str(path), separate_channels=True)
+        chans = {name: np.asarray(ch.pixels) for name, ch in f.channels().items()}
+    except Exception as exc:
+        raise CorruptFileError(f"'{path}': its pixels cannot be read (truncated or damaged): {exc}") from None
+    shape = (doc["layout"]["height"], doc["layout"]["width"])
+    for name, img in chans.items():
+        if img.shape != shape:
+            raise CorruptFileError(f"'{path}': channel {name} is {img.shape}, expected {shape}")
+    axes = doc.pop("_axes")
+    if math.prod(a.count for a in axes) != shape[0] * shape[1]:  # pragma: no cover - checked in schema
+        raise CorruptFileError(f"'{path}': the axes do not match the pixel count")
+    return TableFile(path, doc, axes, chans)

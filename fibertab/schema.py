@@ -1,0 +1,244 @@
+"""The self-description of a table file: the JSON document stored in the EXR header.
+
+docs/FORMAT.md is the human-readable form of what this module writes and checks.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+from datetime import datetime, timezone
+from typing import Any
+
+from fibertab.axes import CANONICAL_ORDER, COLUMN_AXES, HEIGHT_AXIS, ROW_AXES, STORAGE_ORDER, Axis
+from fibertab.errors import CorruptFileError, FormatVersionError, ParameterError
+
+FORMAT_NAME = "fibertab"
+FORMAT_VERSION = 1
+#: the EXR header attribute that holds the JSON document
+JSON_ATTRIBUTE = "fibertab"
+#: refuse larger or deeper JSON documents before parsing them
+MAX_JSON_BYTES = 16 << 20
+MAX_JSON_DEPTH = 16
+#: refuse tables with more cells than this before reading their pixels
+MAX_CELLS = 1 << 34
+
+QUANTITY_DEFINITIONS = {
+    "intensity": ("I = f_r · (N·L): the cosine-weighted value (what the poster computes); multiply by the "
+                  "light's radiance and the colours k_d, k_s. Lies in [0, 1]."),
+    "brdf": ("f = I / (N·L) with N·L = cos θ_L cos φ_L: the BRDF without the factor k_d/π resp. k_s "
+             "(MODEL.md §7: f_r = k_d/π · diffuse + k_s · specular)."),
+}
+
+CHANNEL_DEFINITIONS = {
+    "diffuse": "diffuse value (I_d, or D~ = I_d / N·L for a BRDF table); apply k_d at render time",
+    "specular": "specular value (I_s, or S~ = I_s / N·L for a BRDF table); apply k_s at render time",
+}
+
+FRAME = {
+    "basis": "T = fibre tangent, N = macro-surface normal, B = N x T (across the fibres); N = T x B",
+    "directions": "L (towards the light) and V (towards the viewer) both point away from the surface",
+    "theta": "theta = asin(w.T) in [-pi/2, pi/2]",
+    "phi": "phi = atan2(w.B, w.N) in (-pi/2, pi/2), measured from N towards B",
+    "vector": "w = (sin(theta), cos(theta) sin(phi), cos(theta) cos(phi)) in (T, B, N)",
+    "units": "angles in radians, lengths in fibre radii",
+}
+
+SYMMETRY_RULES = {
+    "phi_l": "for phi_l < 0 look up (phi_l, phi_e) -> (-phi_l, -phi_e)  [B -> -B mirror]",
+    "theta_l": "for theta_l < 0 look up (theta_l, theta_v) -> (-theta_l, -theta_v)  [T -> -T reversal]",
+}
+
+
+def layout(axes: dict[str, Axis], width: int, height: int) -> dict[str, Any]:
+    rows = [n for n in ROW_AXES if n in axes]
+    return {
+        "storage_order": [n for n in STORAGE_ORDER if n in axes],
+        "rows": rows,
+        "columns": list(COLUMN_AXES),
+        "width": width,
+        "height": height,
+        "row_index": " + ".join(_horner(rows)),
+        "column_index": "i_phi_l * n_phi_e + i_phi_e",
+        "scanline_order": "row 0 is the first scanline (EXR y = data window min y), x increases to the right",
+        "description": ("The N-D array, in storage_order with the last axis fastest, is the image read row by "
+                        "row: pixel (x, y) holds the cell whose row axes flatten to y and whose column axes "
+                        "flatten to x. Each tile of n_phi_e x n_theta_v pixels is the view-direction lobe "
+                        "for one light direction (and height)."),
+    }
+
+
+def _horner(names: list[str]) -> list[str]:
+    # y = ((i_a * n_b + i_b) * n_c + i_c), written as a readable sum
+    terms = []
+    for k, n in enumerate(names):
+        rest = names[k + 1:]
+        factor = " * ".join(f"n_{r}" for r in rest)
+        terms.append(f"i_{n}" + (f" * {factor}" if factor else ""))
+    return terms
+
+
+def build(spec: Any, device: str, generator_version: str, precision_name: str,
+          width: int, height: int) -> dict[str, Any]:
+    """The JSON document for a tabulated :class:`~fibertab.tabulate.TableSpec`."""
+    model = spec.model_obj
+    axes = {a.name: a for a in spec.axes}
+    doc: dict[str, Any] = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "model": {
+            "name": model.name,
+            "title": model.title,
+            "reference": model.citation,
+            "specification": "MODEL.md of the fibertab project",
+            "parameters": spec.params.as_dict(),
+        },
+        "fixed": ({HEIGHT_AXIS: spec.fixed_height} if spec.fixed_height is not None else {}),
+        "quantity": spec.quantity,
+        "quantity_definition": QUANTITY_DEFINITIONS[spec.quantity],
+        "frame": FRAME,
+        "channels": [{"name": c, "definition": CHANNEL_DEFINITIONS[c]} for c in spec.channels],
+        "pixel_type": "float32" if precision_name == "float" else "float16",
+        "axes": [axes[n].to_json() for n in CANONICAL_ORDER if n in axes],
+        "layout": layout(axes, width, height),
+        "symmetry": {
+            "folded": list(spec.folded),
+            "rules": {n: SYMMETRY_RULES[n] for n in spec.folded},
+            "note": "a folded axis stores only its samples > 0; loaders apply the rules to unfold it",
+        },
+        "interpolation": ("multilinear in the axes' own sample values; outside the outermost samples clamp to "
+                          "them (cell-centred angle axes never reach +-pi/2)"),
+        "generator": {
+            "name": "fibertab",
+            "version": generator_version,
+            "device": device,
+            "python": platform.python_version(),
+            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        },
+    }
+    return doc
+
+
+def dumps(doc: dict[str, Any]) -> str:
+    return json.dumps(doc, ensure_ascii=False, allow_nan=False, separators=(",", ":"))
+
+
+def _depth(text: str) -> int:
+    depth = best = 0
+    in_str = esc = False
+    for ch in text:
+        if in_str:
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch in "[{":
+            depth += 1
+            best = max(best, depth)
+            if best > MAX_JSON_DEPTH:
+                return best
+        elif ch in "]}":
+            depth -= 1
+    return best
+
+
+def loads(text: Any, where: str) -> dict[str, Any]:
+    """Parse and check a table's JSON document; raise a clear error for anything amiss."""
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError:
+            raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' header attribute is not UTF-8 text") from None
+    if not isinstance(text, str):
+        raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' header attribute is not a string")
+    if len(text) > MAX_JSON_BYTES:
+        raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document is larger than {MAX_JSON_BYTES} bytes")
+    if _depth(text) > MAX_JSON_DEPTH:
+        raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document nests deeper than {MAX_JSON_DEPTH} levels")
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document is not valid JSON ({exc})") from None
+    return check(doc, where)
+
+
+def _need(cond: bool, where: str, what: str) -> None:
+    if not cond:
+        raise CorruptFileError(f"{where}: {what}")
+
+
+def check(doc: Any, where: str) -> dict[str, Any]:
+    """Validate the structure of a JSON document (not yet against the pixels)."""
+    _need(isinstance(doc, dict), where, "the fibertab document is not a JSON object")
+    _need(doc.get("format") == FORMAT_NAME, where, f"the document's format is {doc.get('format')!r}, not 'fibertab'")
+    version = doc.get("format_version")
+    if not isinstance(version, int) or isinstance(version, bool):
+        raise CorruptFileError(f"{where}: format_version is missing or not an integer")
+    if version != FORMAT_VERSION:
+        raise FormatVersionError(
+            f"{where}: fibertab format version {version}, but this fibertab reads version {FORMAT_VERSION} only"
+            + ("; upgrade fibertab" if version > FORMAT_VERSION else ""))
+    for key in ("model", "quantity", "axes", "layout", "channels", "symmetry"):
+        _need(key in doc, where, f"the document has no '{key}'")
+    _need(doc["quantity"] in QUANTITY_DEFINITIONS, where, f"unknown quantity {doc['quantity']!r}")
+    axes = doc["axes"]
+    _need(isinstance(axes, list) and 4 <= len(axes) <= 5, where, "'axes' must list 4 or 5 axes")
+    parsed = []
+    for obj in axes:
+        _need(isinstance(obj, dict) and "name" in obj and "samples" in obj, where, "an axis lacks its name or samples")
+        _need(obj["name"] in CANONICAL_ORDER, where, f"unknown axis {obj['name']!r}")
+        samples = obj["samples"]
+        _need(isinstance(samples, list) and 1 <= len(samples) <= 1 << 16, where,
+              f"axis {obj['name']} has no usable sample list")
+        _need(obj.get("count") == len(samples), where, f"axis {obj['name']}: count does not match its samples")
+        try:
+            ax = Axis.from_json(obj)
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise CorruptFileError(f"{where}: axis {obj.get('name')!r} is malformed ({exc})") from None
+        _need(bool(all(math.isfinite(v) for v in ax.samples)), where, f"axis {ax.name} has non-finite samples")
+        _need(bool((ax.samples[1:] > ax.samples[:-1]).all()), where, f"axis {ax.name}: samples must increase")
+        parsed.append(ax)
+    names = [a.name for a in parsed]
+    _need(names == [n for n in CANONICAL_ORDER if n in names] and set(names) >= set(CANONICAL_ORDER[:4]),
+          where, f"axes must be {', '.join(CANONICAL_ORDER[:4])} [, H] in that order; got {names}")
+    cells = math.prod(a.count for a in parsed)
+    _need(cells <= MAX_CELLS, where, f"the axes describe {cells} cells, more than the {MAX_CELLS} allowed")
+    lay = doc["layout"]
+    _need(isinstance(lay, dict) and isinstance(lay.get("width"), int) and isinstance(lay.get("height"), int),
+          where, "the layout lacks its width and height")
+    by_name = {a.name: a.count for a in parsed}
+    rows = [n for n in ROW_AXES if n in by_name]
+    _need(lay.get("rows") == rows and lay.get("columns") == list(COLUMN_AXES), where,
+          f"the layout's rows/columns must be {rows} / {list(COLUMN_AXES)}")
+    _need(lay["width"] == by_name["phi_l"] * by_name["phi_e"]
+          and lay["height"] == math.prod(by_name[n] for n in rows), where,
+          "the layout's width x height does not match the axes' sample counts")
+    chans = doc["channels"]
+    _need(isinstance(chans, list) and [c.get("name") if isinstance(c, dict) else None for c in chans]
+          == ["diffuse", "specular"], where, "channels must be 'diffuse' and 'specular'")
+    folded = doc["symmetry"].get("folded", []) if isinstance(doc["symmetry"], dict) else None
+    _need(isinstance(folded, list) and set(folded) <= set(SYMMETRY_RULES), where, "unknown folded axes")
+    for a in parsed:
+        _need(a.folded == (a.name in folded), where, f"axis {a.name}: its 'folded' flag disagrees with 'symmetry'")
+        if a.folded:
+            _need(bool((a.samples > 0).all()), where, f"folded axis {a.name} must hold positive samples only")
+    doc["_axes"] = parsed  # parsed copies, not serialised
+    return doc
+
+
+def parameters(doc: dict[str, Any]) -> Any:
+    """The model and its parameter record named in a document."""
+    from fibertab.models import get_model
+
+    m = doc.get("model", {})
+    try:
+        model = get_model(m.get("name"))
+        params = model.params_type.from_mapping(m.get("parameters", {}), model.name)
+    except (ParameterError, TypeError) as exc:
+        raise CorruptFileError(f"the table's model or parameters are not valid: {exc}") from None
+    return model, params
