@@ -12,4 +12,13 @@ __version__ = "0.1.0"
 from fibertab.errors import FibertabError
 from fibertab.models import DEFAULT_MODEL, MODELS, get_model
 
-__all__ = ["__version__", "FibertabError", "MODELS", "DEFAULT_MODEL", "get_model"]
+__all__ = ["__version__", "FibertabError", "MODELS", "DEFAULT_MODEL", "get_model", "load", "Table"]
+
+
+def __getattr__(name: str) -> object:
+    # the loader pulls in OpenEXR: import it on first use, not with the package
+    if name in ("load", "Table"):
+        from fibertab import table
+
+        return getattr(table, name)
+    raise AttributeError(f"module 'fibertab' has no attribute {name!r}")

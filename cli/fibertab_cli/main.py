@@ -291,6 +291,10 @@ def devices() -> None:
         click.echo(("* " if info.index == default.index else "  ") + info.describe())
 
 
+# Commands that live in modules of their own (their heavy imports stay inside the commands).
+# Add one line per module here: cli.add_command(module.command).
+
+
 def main() -> None:
     cli(prog_name="fibertab")
 
