@@ -50,13 +50,15 @@ inline ft_dirs ft_make_dirs(float theta_l, float phi_l, float theta_v, float phi
     return d;
 }
 
-/* Per-normal specular lobe S(φ) (3.5): its peak, support, width and base function. */
+/* Per-normal specular lobe S(φ) = (1 − x(u))^n, u = φ − peak (3.5), through x = 1 − base
+ * computed without cancellation: Phong x = x0 + 2A sin²u, Blinn x = x0 + 2A sin²(u/2). */
 typedef struct {
-    float peak;     /* φ of the maximum */
-    float hsup;     /* S = 0 for |φ − peak| ≥ hsup */
-    float sigma;    /* Gaussian width near the peak */
-    float amp, off; /* Phong: A cos(2u) − K; Blinn: A cos(u), u = φ − peak */
-    float n;        /* exponent */
+    float peak;  /* φ of the maximum */
+    float hsup;  /* S = 0 for |φ − peak| ≥ hsup */
+    float sigma; /* Gaussian width near the peak */
+    float amp;   /* A */
+    float x0;    /* 1 − base at the peak */
+    float n;     /* exponent */
 } ft_lobe;
 
 inline ft_lobe ft_make_lobe(const ft_dirs *d, float n)
@@ -69,20 +71,22 @@ inline ft_lobe ft_make_lobe(const ft_dirs *d, float n)
     float h_b = d->rho_l * sin(d->phi_l) + d->rho_v * sin(d->phi_e);
     float h_n = d->rho_l * cos(d->phi_l) + d->rho_v * cos(d->phi_e);
     float h_perp = hypot(h_b, h_n);
-    lb.amp = h_perp * rsqrt(h_perp * h_perp + h_t * h_t);
-    lb.off = 0.0f;
+    float h_len = sqrt(h_perp * h_perp + h_t * h_t);
+    lb.amp = h_perp / h_len;
+    lb.x0 = h_t * h_t / (h_len * (h_len + h_perp)); /* 1 − cos θ_h' */
     lb.peak = atan2(h_b, h_n);
     lb.hsup = FT_HALF_PI;
     lb.sigma = n > 0.0f ? rsqrt(n) : FT_WIDE;
 #else
-    /* R(φ)·V = ρ_L ρ_V cos(2φ − φ_L − φ_E) − L_T V_T   (1.2) */
+    /* R(φ)·V = cos(θ_L + θ_V) − 2 ρ_L ρ_V sin²(φ − φ*), φ* = (φ_L + φ_E)/2   (1.2) */
     lb.amp = d->rho_l * d->rho_v;
-    lb.off = d->l_t * d->v_t;
+    float sh = sin(0.5f * (d->theta_l + d->theta_v));
+    lb.x0 = 2.0f * sh * sh;
     lb.peak = 0.5f * (d->phi_l + d->phi_e);
-    float k = lb.amp > 0.0f ? lb.off / lb.amp : 1.0f;
-    lb.hsup = 0.5f * acos(clamp(k, -1.0f, 1.0f));
-    float excess = fmax(lb.amp - lb.off, 0.0f);
-    lb.sigma = (n > 0.0f && excess > 0.0f) ? sqrt(excess / (4.0f * n * lb.amp)) : FT_WIDE;
+    float top = 1.0f - lb.x0;
+    float ratio = lb.amp > 0.0f ? top / (2.0f * lb.amp) : 0.0f;
+    lb.hsup = top > 0.0f ? asin(sqrt(clamp(ratio, 0.0f, 1.0f))) : 0.0f;
+    lb.sigma = (n > 0.0f && top > 0.0f) ? sqrt(top / (4.0f * n * lb.amp)) : FT_WIDE;
 #endif
     return lb;
 }
@@ -91,11 +95,12 @@ inline ft_lobe ft_make_lobe(const ft_dirs *d, float n)
 inline float ft_lobe_at(const ft_lobe *lb, float u)
 {
 #if FT_LOBE_BLINN
-    float base = lb->amp * cos(u);
+    float s = sin(0.5f * u);
 #else
-    float base = lb->amp * cos(2.0f * u) - lb->off;
+    float s = sin(u);
 #endif
-    return base > 0.0f ? exp2(lb->n * log2(base)) : 0.0f;
+    float x = fma(2.0f * lb->amp, s * s, lb->x0);
+    return x < 1.0f ? exp(lb->n * log1p(-x)) : 0.0f;
 }
 
 /* Narrow the unoccluded ψ-range (l_cut, r_cut) of a point set on circle c0 by circle c1,
@@ -169,6 +174,14 @@ inline float ft_F(float phi, const ft_dirs *d)
     return 0.5f * phi * cos(d->phi_l - d->phi_e) + 0.25f * sin(2.0f * phi - d->phi_l - d->phi_e);
 }
 
+/* F(b) − F(a) without cancelling the two O(1) values of F: with w = b − a,
+ * ½ w cos(φ_L − φ_E) + ½ sin w cos(a + b − φ_L − φ_E). */
+inline float ft_F_diff(float a, float b, const ft_dirs *d)
+{
+    float w = b - a;
+    return 0.5f * (w * cos(d->phi_l - d->phi_e) + sin(w) * cos((a - d->phi_l) + (b - d->phi_e)));
+}
+
 /* The specular integrand S(φ) cos(φ − φ_E) [ρ_L cos(φ − φ_L)] at φ = peak + u. */
 inline float ft_spec_integrand(const ft_lobe *lb, const ft_dirs *d, float u, float phi)
 {
@@ -225,7 +238,7 @@ inline void ft_arc_terms(float2 c0, float lo, float hi, const float2 *occ, int n
     ft_visible_arc(c0, lo, hi, occ, n_occ, d->phi_l, &al, &bl);
     float a = fmax(av, al), b = fmin(bv, bl);
     if (b > a) {
-        *J += ft_F(b, d) - ft_F(a, d);
+        *J += ft_F_diff(a, b, d);
         *S += ft_spec_integral(lb, d, a, b);
     }
 }

@@ -138,26 +138,31 @@ def ft_F(phi: Array, phi_l: Array, phi_e: Array) -> Array:
 
 @dataclass(frozen=True)
 class Lobe:
-    """A specular lobe S(φ) over the fibre normals n(φ), with its peak, support and width."""
+    """A specular lobe S(φ) = (1 − x(u))^n over the fibre normals n(φ), u = φ − peak.
+
+    Written through x = 1 − base, computed without cancellation, so that high exponents keep
+    their accuracy in float32 (the kernels use the same form):
+    Phong x(u) = x₀ + 2A sin²u, Blinn x(u) = x₀ + 2A sin²(u/2).
+    """
 
     kind: str
     exponent: float
     peak: Array  # φ of the maximum
     half_support: Array  # S = 0 for |φ − peak| ≥ half_support
     sigma: Array  # Gaussian width of the lobe near its peak
-    # Phong: base(φ) = A cos(2φ − φ_L − φ_E) − K; Blinn: base(φ) = A cos(φ − φ_h)
-    amp: Array
-    offset: Array
+    amp: Array  # A
+    x0: Array  # 1 − base at the peak
 
-    def base(self, phi: Array) -> Array:
+    def x(self, phi: Array) -> Array:
+        u = phi - self.peak
         if self.kind == LOBE_PHONG:
-            return self.amp * np.cos(2.0 * (phi - self.peak)) - self.offset
-        return self.amp * np.cos(phi - self.peak)
+            return self.x0 + 2.0 * self.amp * np.sin(u) ** 2
+        return self.x0 + 2.0 * self.amp * np.sin(0.5 * u) ** 2
 
     def __call__(self, phi: Array) -> Array:
-        base = self.base(phi)
-        pos = base > 0.0
-        return np.where(pos, np.power(np.where(pos, base, 1.0), self.exponent), 0.0)
+        x = self.x(phi)
+        pos = x < 1.0
+        return np.where(pos, np.exp(self.exponent * np.log1p(-np.where(pos, x, 0.0))), 0.0)
 
 
 def ft_lobe(d: Dirs, kind: str, exponent: float) -> Lobe:
@@ -165,28 +170,30 @@ def ft_lobe(d: Dirs, kind: str, exponent: float) -> Lobe:
     n = float(exponent)
     with np.errstate(divide="ignore", invalid="ignore"):
         if kind == LOBE_PHONG:
-            # R(φ)·V = ρ_L ρ_V cos(2φ − φ_L − φ_E) − L_T V_T   (1.2)
+            # R(φ)·V = ρ_L ρ_V cos(2φ − φ_L − φ_E) − L_T V_T = cos(θ_L + θ_V) − 2 ρ_L ρ_V sin²u  (1.2)
             amp = d.rho_l * d.rho_v
-            off = d.l_t * d.v_t
+            x0 = 2.0 * np.sin(0.5 * (d.theta_l + d.theta_v)) ** 2
             peak = 0.5 * (d.phi_l + d.phi_e)
-            k = np.where(amp > 0.0, off / amp, 1.0)
-            half = 0.5 * np.arccos(np.clip(k, -1.0, 1.0))
-            sigma = np.sqrt(np.maximum(amp - off, 0.0) / (4.0 * n * amp)) if n > 0 else np.full_like(amp, WIDE)
+            top = 1.0 - x0  # cos(θ_L + θ_V), the peak's base
+            ratio = np.where(amp > 0.0, top / (2.0 * amp), 0.0)
+            half = np.where(top > 0.0, np.arcsin(np.sqrt(np.clip(ratio, 0.0, 1.0))), 0.0)
+            sigma = np.sqrt(np.maximum(top, 0.0) / (4.0 * n * amp)) if n > 0 else np.full_like(amp, WIDE)
         elif kind == LOBE_BLINN:
             # n(φ)·h = cos θ_h' cos(φ − φ_h), h = (L + V)/|L + V|
             h_t = d.l_t + d.v_t
             h_b = d.rho_l * np.sin(d.phi_l) + d.rho_v * np.sin(d.phi_e)
             h_n = d.rho_l * np.cos(d.phi_l) + d.rho_v * np.cos(d.phi_e)
             h_perp = np.hypot(h_b, h_n)
-            amp = h_perp / np.sqrt(h_perp * h_perp + h_t * h_t)
-            off = np.zeros_like(amp)
+            h_len = np.sqrt(h_perp * h_perp + h_t * h_t)
+            amp = h_perp / h_len
+            x0 = h_t * h_t / (h_len * (h_len + h_perp))  # 1 − cos θ_h'
             peak = np.arctan2(h_b, h_n)
             half = np.full_like(amp, HALF_PI)
             sigma = np.full_like(amp, 1.0 / np.sqrt(n) if n > 0 else WIDE)
         else:
             raise ValueError(f"unknown lobe {kind!r}; choose one of {', '.join(LOBES)}")
     sigma = np.where(np.isfinite(sigma) & (sigma > 0.0), sigma, WIDE)
-    return Lobe(kind, n, peak, half, sigma, amp, off)
+    return Lobe(kind, n, peak, half, sigma, amp, x0)
 
 
 # Composite Gauss–Legendre rule for the reference: pieces at these multiples of the lobe width σ
@@ -235,7 +242,7 @@ def ft_spec_integral(
 def _spec_integrand(lobe: Lobe, phi: Array, d: Dirs, spec_cos: bool) -> Array:
     ext = (...,) + (None,) * (phi.ndim - np.ndim(d.phi_e))
     sub = Lobe(lobe.kind, lobe.exponent, lobe.peak[ext], lobe.half_support[ext],
-               lobe.sigma[ext], lobe.amp[ext], lobe.offset[ext])
+               lobe.sigma[ext], lobe.amp[ext], lobe.x0[ext])
     g = sub(phi) * np.cos(phi - d.phi_e[ext])
     if spec_cos:
         g = g * d.rho_l[ext] * np.cos(phi - d.phi_l[ext])
