@@ -1,0 +1,186 @@
+"""The command line through click's runner (and real processes where signals are involved)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from fibertab.models import MODELS
+from fibertab_cli.main import cli
+
+SMALL = ["-r", "6", "--heights", "3", "-q"]
+
+
+@pytest.fixture
+def run():
+    runner = CliRunner()
+
+    def invoke(*args):
+        return runner.invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+    return invoke
+
+
+def test_every_command_has_help(run):
+    assert run("--help").exit_code == 0
+    for name in cli.commands:
+        result = run(name, "--help")
+        assert result.exit_code == 0, name
+        assert f"Usage: cli {name}" in result.output or f"Usage: fibertab {name}" in result.output
+        assert len(result.output.splitlines()) > 3, name
+
+
+def test_version(run):
+    import fibertab
+
+    r = run("--version")
+    assert r.exit_code == 0 and fibertab.__version__ in r.output
+
+
+def test_export_writes_a_readable_table(run, tmp_path):
+    out = tmp_path / "silk.exr"
+    r = run("export", "-o", out, *SMALL)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.strip() == str(out)  # the written path, on stdout
+    from fibertab import load
+
+    t = load(out)
+    assert t.model == "hast2006" and t.quantity == "intensity"
+    assert t.data.shape == (6, 6, 6, 6, 3, 2)
+
+
+def test_export_models_and_options(run, tmp_path):
+    out = tmp_path / "pf.exr"
+    r = run("export", "poulin1990", "-o", out, "-p", "d=4", "-p", "h=0.5", "-n", "50", "--lobe", "blinn",
+            "--quantity", "brdf", "--precision", "half", "--fold", *SMALL)
+    assert r.exit_code == 0, r.output
+    info = json.loads(run("info", "--json", out).output)
+    assert info["model"]["parameters"] == {"exponent": 50.0, "lobe": "blinn", "spec_cos": False, "d": 4.0, "h": 0.5}
+    assert info["quantity"] == "brdf" and info["pixel_type"] == "float16"
+    assert info["symmetry"]["folded"] == ["theta_l", "phi_l"]
+    fixed = tmp_path / "fixed.exr"
+    assert run("export", "-o", fixed, "--height", "0.8", *SMALL).exit_code == 0
+    doc = json.loads(run("info", "--json", fixed).output)
+    assert [a["name"] for a in doc["axes"]] == ["theta_l", "phi_l", "theta_v", "phi_e"]
+    assert doc["fixed"] == {"H": 0.8}
+
+
+def test_info_explains_the_table(run, tmp_path):
+    out = tmp_path / "t.exr"
+    run("export", "-o", out, *SMALL)
+    r = run("info", out, "--stats")
+    assert r.exit_code == 0
+    for needle in ("hast2006", "exponent=20.0", "intensity", "theta_l", "phi_e", "cell centres", "nodes",
+                   "6 x 6 x 6 x 6 x 3 = 3888 cells", "rows H, theta_l, theta_v", "diffuse     min"):
+        assert needle in r.output, needle
+
+
+def test_models_and_devices(run):
+    r = run("models")
+    assert r.exit_code == 0 and all(name in r.output for name in MODELS)
+    listed = json.loads(run("models", "--json").output)
+    assert [m["name"] for m in listed] == list(MODELS)
+    r = run("devices")
+    assert r.exit_code == 0 and r.output.startswith("* ")
+
+
+@pytest.mark.parametrize("args, code, message", [
+    (["export", "ward1992", "-o", "{tmp}/x.exr"], 2, "unknown model 'ward1992'; choose one of: banks1994"),
+    (["export", "-o", "{tmp}/x.exr", "-p", "d=3"], 2, "unknown parameter 'd' for model 'hast2006'"),
+    (["export", "-o", "{tmp}/x.exr", "--colour", "red"], 2, "No such option '--colour'"),
+    (["export", "-o", "{tmp}/x.exr", "--height", "2"], 2, "H must lie in [0, √3]"),
+    (["export", "-o", "{tmp}/x.exr", "--height", "-0.1"], 2, "H must lie in [0, √3]"),
+    (["export", "-o", "{tmp}/x.exr", "-n", "-1"], 2, "exponent must be a finite number ≥ 0"),
+    (["export", "-o", "{tmp}/x.exr", "-r", "1"], 2, "resolution of axis theta_l must lie in [2, 4096]"),
+    (["export", "-o", "{tmp}/x.exr", "--heights", "1"], 2, "resolution of axis H must lie in [2, 4096]"),
+    (["export", "-o", "{tmp}/x.exr", "--fold", "-r", "7"], 2, "folded axis needs an even resolution"),
+    (["export", "banks1994", "-o", "{tmp}/x.exr", "--lobe", "blinn"], 2, "model banks1994 has no parameter 'lobe'"),
+    (["export", "banks1994", "-o", "{tmp}/x.exr", "--height", "1"], 2, "has no topology height"),
+    (["export", "poulin1990", "-o", "{tmp}/x.exr", "-p", "d=1"], 2, "spacing d must lie in [2, 1e4]"),
+    (["export", "-o", "{tmp}/no/such/x.exr"], 1, "output folder '{tmp}/no/such' does not exist"),
+    (["export", "-o", "{tmp}/x.exr", "--device", "nosuchdevice"], 1, "no OpenCL device matches 'nosuchdevice'"),
+    (["info", "{tmp}/missing.exr"], 1, "does not exist"),
+])
+def test_bad_input_gets_a_clear_error(run, tmp_path, args, code, message):
+    r = run(*[a.replace("{tmp}", str(tmp_path)) for a in args])
+    assert r.exit_code == code, r.output
+    assert message.replace("{tmp}", str(tmp_path)) in r.output
+    assert "Traceback" not in r.output
+    assert not (tmp_path / "x.exr").exists()
+
+
+def test_info_refuses_foreign_files(run, tmp_path):
+    p = tmp_path / "a.exr"
+    p.write_text("not an image")
+    r = run("info", p)
+    assert r.exit_code == 1 and "Error: " in r.output and "not an OpenEXR file" in r.output
+
+
+def test_no_overwrite_without_force(run, tmp_path):
+    out = tmp_path / "t.exr"
+    out.write_bytes(b"keep me")
+    r = run("export", "-o", out, *SMALL)
+    assert r.exit_code == 1 and "exists; pass --force" in r.output
+    assert out.read_bytes() == b"keep me"
+    assert run("export", "-o", out, "--force", *SMALL).exit_code == 0
+    assert out.read_bytes()[:4] == b"\x76\x2f\x31\x01"
+
+
+def _cli_process(*args, env=None):
+    return subprocess.Popen([sys.executable, "-m", "fibertab_cli", *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, **(env or {})})
+
+
+def test_no_opencl_platform(tmp_path):
+    proc = _cli_process("export", "-o", tmp_path / "x.exr", env={"OCL_ICD_VENDORS": str(tmp_path / "none")})
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert "no OpenCL platform found" in err and "pip install pocl-binary-distribution" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "x.exr").exists()
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupted_export_leaves_no_file(tmp_path, sig, code):
+    out = tmp_path / "big.exr"
+    proc = _cli_process("export", "-o", out, "-r", "48", "--heights", "33", "--chunk", "20000")
+    # wait until the export has started (its first line on stderr), then interrupt it
+    line = proc.stderr.readline()
+    assert "cells" in line, line
+    time.sleep(1.0)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert "nothing was written" in err
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []  # no temporary file left either
+
+
+@pytest.mark.slow
+def test_default_export_matches_the_model(tmp_path):
+    """The README's main job: the default table agrees with the reference at its samples to 1e-4."""
+    out = tmp_path / "default.exr"
+    proc = subprocess.run([sys.executable, "-m", "fibertab_cli", "export", "-o", str(out)],
+                          capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stderr
+    from fibertab import load
+
+    t = load(out)
+    rng = np.random.default_rng(7)
+    idx = [rng.integers(0, a.count, 3000) for a in t.axes]
+    coords = [a.samples[i] for a, i in zip(t.axes, idx)]
+    ref_d, ref_s = MODELS[t.model].evaluate(*coords, params=MODELS[t.model].params_type(**t.parameters))
+    got = t.data[tuple(idx)]
+    assert np.abs(got[:, 0] - ref_d).max() < 1e-4
+    assert np.abs(got[:, 1] - ref_s).max() < 1e-4
+    assert 0.0 <= t.data.min() and t.data.max() <= 1.0
