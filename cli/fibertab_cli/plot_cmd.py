@@ -1,0 +1,128 @@
+"""``fibertab plot``: the lobe of a table or a model in an interactive pyvista window, or a PNG.
+
+pyvista and matplotlib load only when the command runs (fibertab.plot imports them on use).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from fibertab.errors import FibertabError, ParameterError
+
+CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+CHANNELS = ("diffuse", "specular", "sum")  # fibertab.plot.CHANNELS, without importing it for --help
+
+
+def _window_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"give WIDTHxHEIGHT in pixels, e.g. 1280x720; got {value!r}") from None
+    if not (64 <= w <= 8192 and 64 <= h <= 8192):
+        raise click.BadParameter(f"width and height must lie in [64, 8192] pixels; got {value!r}")
+    return w, h
+
+
+def _scale(ctx: click.Context, param: click.Parameter, value: str) -> float | str:
+    if value in ("global", "lobe"):
+        return value
+    try:
+        number = float(value)
+    except ValueError:
+        number = -1.0
+    if not number > 0.0 or number == float("inf"):
+        raise click.BadParameter(f"give 'global', 'lobe' or a positive number; got {value!r}")
+    return number
+
+
+def _has_display() -> bool:
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+@click.command("plot", context_settings=CONTEXT)
+@click.argument("file", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-m", "--model", metavar="MODEL",
+              help="Overlay this model, evaluated directly, as a wireframe; without FILE, plot it alone. "
+                   "Default: the model named in the table.")
+@click.option("-p", "--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="A parameter of the overlaid (or plotted) model, e.g. -p exponent=50 (see `fibertab models`).")
+@click.option("--quantity", type=click.Choice(["intensity", "brdf"]),
+              help="What a model alone shows (default intensity); a table's is its own.")
+@click.option("--theta-l", type=float, default=30.0, show_default=True,
+              help="Light inclination θ_L in degrees, in (−90, 90): asin(L·T).")
+@click.option("--phi-l", type=float, default=0.0, show_default=True,
+              help="Light azimuth φ_L in degrees, in (−90, 90), from N towards B.")
+@click.option("-H", "--height", type=float,
+              help="Climbing height H in [0, √3] (5-D tables, hast2006). Default: 0, or a 4-D table's H.")
+@click.option("-c", "--channel", type=click.Choice(CHANNELS), default="sum", show_default=True,
+              help="The lobe: one channel, or kd·diffuse + ks·specular.")
+@click.option("--kd", type=float, default=1.0, show_default=True, help="Weight of the diffuse channel in the sum.")
+@click.option("--ks", type=float, default=1.0, show_default=True, help="Weight of the specular channel in the sum.")
+@click.option("--log/--linear", default=False, show_default=True, help="Show log10(1 + x) instead of x.")
+@click.option("--overlay/--no-overlay", default=True, show_default=True,
+              help="Overlay the model's own lobe as a wireframe (with FILE).")
+@click.option("--slices/--no-slices", default=True, show_default=True,
+              help="The polar slices across and along the fibres beside the 3-D view.")
+@click.option("--scale", default="global", show_default=True, callback=_scale, metavar="global|lobe|NUMBER",
+              help="Radius 1 is: the channel's largest value (global), this lobe's maximum (lobe), or NUMBER.")
+@click.option("-r", "--resolution", type=click.IntRange(3, 400), default=48, show_default=True,
+              help="View directions per axis (θ_V, φ_E) of the lobe.")
+@click.option("-s", "--screenshot", type=click.Path(dir_okay=False, path_type=Path), metavar="PNG",
+              help="Render off-screen to this PNG file and exit, instead of opening a window.")
+@click.option("--window-size", default="1280x720", show_default=True, callback=_window_size, metavar="WxH",
+              help="Window (and picture) size in pixels.")
+@click.option("-f", "--force", is_flag=True, help="Overwrite an existing PNG.")
+def command(file: Path | None, model: str | None, params: tuple[str, ...], quantity: str | None,
+            theta_l: float, phi_l: float, height: float | None, channel: str, kd: float, ks: float, log: bool,
+            overlay: bool, slices: bool, scale: float | str, resolution: int, screenshot: Path | None,
+            window_size: tuple[int, int], force: bool) -> None:
+    """Plot the lobe of the table FILE, or of a model (--model MODEL without FILE).
+
+    The lobe is the chosen channel over all view directions for one light (θ_L, φ_L) and one
+    height H, coloured by value, in the fibre frame: T (the fibre, orange), B and N, the light L
+    and the specular cone θ_V = −θ_L. Sliders change θ_L, φ_L and H, buttons the channel and the
+    log scale. With FILE, the model named in the table (or --model) is overlaid as a wireframe.
+
+    \b
+    fibertab plot silk.exr                         # interactive window
+    fibertab plot silk.exr -H 1.2 -c specular --log --screenshot lobe.png
+    fibertab plot --model hast2006 -p exponent=50  # a model alone, no table
+    """
+    import fibertab
+    from fibertab import plot
+    from fibertab.exrio import check_writable
+    from fibertab_cli.main import _fail, _parse_param
+
+    try:
+        if file is None and model is None:
+            raise ParameterError("give a table FILE, or --model MODEL to plot a model alone")
+        if file is None and not overlay:
+            raise ParameterError("--no-overlay needs a table FILE: a model alone has nothing overlaid")
+        if file is not None and quantity is not None:
+            raise ParameterError("--quantity applies to a model alone; a table shows the quantity it stores")
+        table = fibertab.load(file) if file is not None else None
+        target = fibertab.get_model(model) if model is not None else fibertab.get_model(table.model)
+        values: dict[str, Any] = dict(_parse_param(target, p) for p in params)
+        if screenshot is not None:
+            check_writable(screenshot, force)
+        elif not _has_display():
+            raise plot.PlotError("no display for an interactive window (DISPLAY is not set); "
+                                 "use --screenshot PNG to render off-screen")
+        options: dict[str, Any] = dict(
+            model=model, params=values or None, quantity=quantity, overlay=overlay, theta_l=theta_l,
+            phi_l=phi_l, H=height, channel=channel, weights=(kd, ks), log=log, slices=slices, scale=scale,
+            resolution=resolution, window_size=window_size)
+        if screenshot is not None:
+            path = plot.screenshot(screenshot, table, **options)
+            click.echo(str(path))
+        else:
+            plot.plot(table, **options)
+    except FibertabError as exc:
+        raise _fail(exc) from None

@@ -1,0 +1,92 @@
+"""``fibertab plot`` through click's runner: off-screen PNGs, and the error paths with their exit codes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from fibertab_cli.main import cli
+
+pytest.importorskip("pyvista")
+image = pytest.importorskip("matplotlib.image")
+
+SMALL = ["--window-size", "400x260", "-r", "16"]
+
+
+def run(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+def test_help_lists_the_options():
+    result = run("plot", "-h")
+    assert result.exit_code == 0
+    for option in ("--screenshot", "--theta-l", "--phi-l", "--height", "--channel", "--log", "--model"):
+        assert option in result.output
+
+
+def test_screenshots_of_a_table_differ_with_the_height(small_table_path, tmp_path):
+    pictures = []
+    for H in (0.0, 1.0):
+        out = tmp_path / f"lobe-{H}.png"
+        result = run("plot", small_table_path, "--theta-l", 30, "--phi-l", 10, "-H", H, "-c", "specular", "--log",
+                     "-s", out, *SMALL)
+        assert result.exit_code == 0, result.output
+        assert result.output.strip() == str(out)
+        img = image.imread(out)[..., :3]
+        assert img.shape[:2] == (260, 400)
+        pictures.append(img)
+    assert np.mean(np.abs(pictures[0] - pictures[1]).max(axis=-1) > 0.1) > 0.01
+
+
+def test_a_model_alone_needs_no_table(tmp_path):
+    out = tmp_path / "model.png"
+    result = run("plot", "--model", "banks1994", "-p", "exponent=50", "--no-slices", "-s", out, *SMALL)
+    assert result.exit_code == 0, result.output
+    img = image.imread(out)[..., :3]
+    assert img.std() > 0.05
+
+
+@pytest.mark.parametrize("args, message", [
+    ([], "give a table FILE, or --model MODEL"),
+    (["--model", "nosuch"], "unknown model 'nosuch'"),
+    (["--model", "hast2006", "-p", "d=3"], "unknown parameter 'd'"),
+    (["--model", "banks1994", "-H", "1"], "no topology height"),
+    (["--model", "hast2006", "-H", "2"], "√3"),
+    (["--model", "hast2006", "--theta-l", "95"], "θ_L"),
+    (["--model", "hast2006", "--kd", "-1"], "weights"),
+    (["--model", "hast2006", "--scale", "big"], "'global', 'lobe' or a positive number"),
+    (["--model", "hast2006", "--window-size", "10x10"], "[64, 8192]"),
+    (["--model", "hast2006", "--no-overlay"], "needs a table FILE"),
+])
+def test_usage_errors_exit_2(args, message, tmp_path):
+    result = run("plot", *args, "-s", tmp_path / "x.png")
+    assert result.exit_code == 2
+    assert message in result.output
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_a_table_shows_its_own_quantity(small_table_path, tmp_path):
+    result = run("plot", small_table_path, "--quantity", "brdf", "-s", tmp_path / "x.png")
+    assert result.exit_code == 2 and "quantity it stores" in result.output
+
+
+def test_file_errors_exit_1(small_table_path, tmp_path):
+    result = run("plot", tmp_path / "missing.exr", "-s", tmp_path / "x.png")
+    assert result.exit_code == 1 and result.output.startswith("Error: ")
+    existing = tmp_path / "there.png"
+    existing.write_bytes(b"keep")
+    result = run("plot", small_table_path, "-s", existing, *SMALL)
+    assert result.exit_code == 1 and "--force" in result.output
+    assert existing.read_bytes() == b"keep"
+    result = run("plot", small_table_path, "-s", existing, "-f", *SMALL)
+    assert result.exit_code == 0 and existing.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_no_display_means_a_clear_error_not_a_window(small_table_path, monkeypatch):
+    monkeypatch.setattr("sys.platform", "linux")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    result = run("plot", small_table_path)
+    assert result.exit_code == 1
+    assert "no display" in result.output and "--screenshot" in result.output
