@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Mapping
@@ -251,6 +252,8 @@ def make_sources(table: "str | os.PathLike[str] | Table | None" = None, *, model
         raise ParameterError(f"the table stores the {main.quantity}; the overlay must show the same "
                              f"quantity, not {quantity!r}")
     if not overlay:
+        if model is not None or params:
+            raise ParameterError("a model and its parameters name the overlay; without an overlay they have no use")
         return main, None
     name = model if model is not None else main.model
     m = get_model(name)
@@ -374,6 +377,20 @@ def _require() -> Any:
     return pv
 
 
+def _prefer_egl() -> None:
+    """Off-screen on Linux with no X display: ask VTK for its EGL window straight away.
+
+    VTK's wheels try X first and, with no display, print a "bad X server connection" warning
+    before falling back to EGL; an explicit choice already made (the variable set) is kept.
+    """
+    if not sys.platform.startswith("linux") or os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return
+    import vtkmodules.vtkRenderingOpenGL2 as gl
+
+    if hasattr(gl, "vtkEGLRenderWindow"):
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+
+
 def _font_file() -> str | None:
     """A TrueType font with Greek letters (matplotlib's DejaVu Sans): VTK's own fonts have none."""
     import matplotlib
@@ -438,6 +455,8 @@ class LobeView:
         self._grid = view_grid(resolution)
         self._overlay_grid = view_grid(overlay_resolution)
 
+        if off_screen:
+            _prefer_egl()
         kwargs: dict[str, Any] = {}
         if slices:
             kwargs = {"shape": (1, 2), "col_weights": [0.62, 0.38], "border": False}
@@ -504,8 +523,8 @@ class LobeView:
         self.lobe_actor = self.plotter.add_mesh(
             self.lobe, scalars="value", cmap="viridis", clim=(0.0, self.colour_range), name="lobe",
             specular=0.3, scalar_bar_args={
-                "title": title, "vertical": True, "position_x": 0.86, "position_y": 0.4,
-                "height": 0.4, "width": 0.05, "fmt": "%.3g", "title_font_size": 12, "label_font_size": 11})
+                "title": title, "vertical": True, "position_x": 0.86, "position_y": 0.46,
+                "height": 0.36, "width": 0.05, "fmt": "%.3g", "title_font_size": 12, "label_font_size": 11})
         self.scalar_bar = self.plotter.scalar_bars[title]
         for prop in (self.scalar_bar.GetTitleTextProperty(), self.scalar_bar.GetLabelTextProperty()):
             _use_font(prop, self.font)
@@ -606,8 +625,9 @@ class LobeView:
         scale = f"radius = value / {self.scale:.3g}" + (" (this lobe's maximum)" if self._scale == "lobe" else "")
         if self.overlay is not None:
             scale += f" · wireframe: {self.overlay.label}"
+        what = f"{src.label}: {src.model} ({params})" if isinstance(src, TableSource) else f"{src.label} ({params})"
         return "\n".join([
-            f"{src.label}: {src.model} ({params})",
+            what,
             f"{src.quantity} · θ_L = {s.theta_l:.1f}° · φ_L = {s.phi_l:.1f}° · H = {self.H:.3f}",
             scale,
             "purple arc: the specular cone θ_V = −θ_L"])

@@ -355,3 +355,8 @@ def test_screenshot_writes_the_png(table5, tmp_path):
     assert img[..., :3].std() > 0.05
     with pytest.raises(ParameterError, match="PNG"):
         plot.screenshot(tmp_path / "lobe.jpg", table5)
+
+
+def test_an_overlay_model_without_an_overlay_is_refused(table5):
+    with pytest.raises(ParameterError, match="without an overlay"):
+        plot.make_sources(table5, model="banks1994", overlay=False)
