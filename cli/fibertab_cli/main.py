@@ -293,6 +293,8 @@ def devices() -> None:
 
 # Commands that live in modules of their own (their heavy imports stay inside the commands).
 # Add one line per module here: cli.add_command(module.command).
+from fibertab_cli import render_cmd  # noqa: E402
+cli.add_command(render_cmd.command)
 from fibertab_cli import plot_cmd  # noqa: E402
 cli.add_command(plot_cmd.command)
 

@@ -1,0 +1,279 @@
+"""``fibertab render``: the poster's comparison figure (a fibre-wound torus, four models, several lights)."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import click
+
+from fibertab.errors import FibertabError, ParameterError
+from fibertab.render import DEFAULT_LIGHTS, Settings
+
+CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+#: the library's defaults, shown in the help (fibertab.render holds no heavy imports)
+_DEFAULTS = Settings()
+
+
+def _triple(values: Any) -> str:
+    return ",".join(f"{v:g}" for v in values)
+
+
+def _fail(exc: FibertabError) -> click.ClickException:
+    # the same rule as the other commands: bad parameters are usage errors (exit 2), the rest exit 1
+    return click.UsageError(str(exc)) if isinstance(exc, ParameterError) else click.ClickException(str(exc))
+
+
+def _floats(text: str, count: int, what: str) -> tuple[float, ...]:
+    parts = [p for p in text.replace(" ", ",").split(",") if p]
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise ParameterError(f"{what} takes {count} comma-separated numbers; got {text!r}")
+    return values
+
+
+def _ints(text: str, count: int, what: str) -> tuple[int, ...]:
+    parts = [p for p in text.replace(" ", ",").split(",") if p]
+    try:
+        values = tuple(int(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != count:
+        raise ParameterError(f"{what} takes {count} comma-separated whole numbers; got {text!r}")
+    return values
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, sep, h = text.lower().partition("x")
+    try:
+        size = (int(w), int(h) if sep else int(w))
+    except ValueError:
+        raise ParameterError(f"--size takes WIDTHxHEIGHT in pixels (or one number for a square); got {text!r}") from None
+    return size
+
+
+class _Phases:
+    """One progress bar on stderr per phase of the work (one line each if stderr is a log); --quiet: none."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.bar: Any = None
+        self.label = ""
+
+    def start(self, label: str, total: int) -> Callable[[int], None]:
+        """Close the running phase and start the next; returns its step callback."""
+        self.close()
+        self.label, self.t0 = label, time.perf_counter()
+        if self.quiet:
+            return lambda n: None
+        if not sys.stderr.isatty():
+            click.echo(f"{label}: {total} ...", err=True)
+            return lambda n: None
+        self.bar = click.progressbar(length=total, label=label, file=sys.stderr, show_eta=True, show_percent=True)
+        self.bar.__enter__()
+        return self.bar.update
+
+    def close(self, failed: bool = False) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+            self.bar = None
+        if self.label and not self.quiet and not failed:
+            click.echo(f"{self.label}: done in {time.perf_counter() - self.t0:.1f} s", err=True)
+        self.label = ""
+
+
+@click.command("render", context_settings=CONTEXT)
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="The labelled figure, a PNG file.")
+@click.option("--exr", "exr_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="The linear image (R, G, B float32, no labels) [default: OUTPUT with suffix .exr].")
+@click.option("-s", "--size", default=f"{_DEFAULTS.width}x{_DEFAULTS.height}", show_default=True, metavar="WxH",
+              help="Size of each of the panels in pixels.")
+@click.option("--samples", type=click.IntRange(1, 8), default=_DEFAULTS.samples, show_default=True,
+              help="Rays per pixel along each axis (antialiasing).")
+@click.option("--elevation", type=float, default=_DEFAULTS.elevation, show_default=True,
+              help="Camera elevation above the torus' plane, degrees (orthographic camera).")
+@click.option("-l", "--light", "lights", multiple=True, metavar="X,Y,Z",
+              help="A light direction in view space (x right, y up, z towards the viewer); one column each. "
+                   f"[default: {' and '.join(_triple(l) for l in DEFAULT_LIGHTS)}]")
+@click.option("-n", "--exponent", type=float,
+              help="Specular exponent of every model [default: the given tables', else 20].")
+@click.option("--diffuse", default=_triple(_DEFAULTS.diffuse), show_default=True, metavar="R,G,B",
+              help="Diffuse colour k_d (linear).")
+@click.option("--specular", default=_triple(_DEFAULTS.specular), show_default=True, metavar="R,G,B",
+              help="Specular colour k_s (linear).")
+@click.option("--ambient", type=float, default=_DEFAULTS.ambient, show_default=True, help="Ambient light, times k_d.")
+@click.option("--exposure", type=float, default=1.0, show_default=True, help="Scale of the PNG (not the EXR).")
+@click.option("--topology", type=click.Choice(["geometric", "linear"]), default=_DEFAULTS.topology, show_default=True,
+              help="H_math on the torus: geometric (cos β = 2^k c, MODEL.md §6.2) or linear (β = 60°·s).")
+@click.option("--map", "map_image", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="IMAGE",
+              help="A greyscale topology map (texel b in [0, 1] → H + 0.5 b − 0.25, clamped to [0, √3]); "
+                   "x runs around the ring, y along the fibres. [default: the built-in fibrous map]")
+@click.option("--map-seed", type=click.IntRange(0), help="Seed of the built-in map [default: 2006].")
+@click.option("--map-repeat", default=_triple(_DEFAULTS.map_repeat), show_default=True, metavar="U,V",
+              help="Map tiles around the ring and around the tube.")
+@click.option("-t", "--table", "table_paths", multiple=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              metavar="FILE",
+              help="A table to shade with (banks1994, poulin1990 or 5-D hast2006, by its header); "
+                   "the models not given are exported in memory.")
+@click.option("-r", "--resolution", type=click.IntRange(2, 256), default=32, show_default=True,
+              help="Samples per angle axis of the tables exported in memory.")
+@click.option("--heights", type=click.IntRange(2, 257), default=9, show_default=True,
+              help="Samples of H of the hast2006 table exported in memory.")
+@click.option("--save-tables", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
+              help="Also write the tables exported in memory to DIR/<model>.exr.")
+@click.option("--direct", type=click.Choice(["opencl", "numpy"]), is_flag=False, flag_value="opencl",
+              default=None, help="Shade from the models themselves (OpenCL kernel, or the slow NumPy reference) "
+                                 "instead of the tables, and report how the two renders differ.")
+@click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name (default: PoCL).")
+@click.option("-f", "--force", is_flag=True, help="Overwrite existing output files.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bars.")
+def command(output: Path, exr_path: Path | None, size: str, samples: int, elevation: float,
+           lights: tuple[str, ...], exponent: float | None, diffuse: str, specular: str, ambient: float,
+           exposure: float, topology: str, map_image: Path | None, map_seed: int | None, map_repeat: str,
+           table_paths: tuple[Path, ...], resolution: int, heights: int, save_tables: Path | None,
+           direct: str | None, device: str | None, force: bool, quiet: bool) -> None:
+    """Render the poster's comparison: a fibre-wound torus shaded four ways under each light.
+
+    Rows, top to bottom: Banks' fast method, Poulin–Fournier, Hast's varying topology, and
+    varying topology with a topology map (A. Hast, Topology maps for anisotropic shading, Fig. 6/7).
+    The torus' outer circumference is 4x its inner one; its fibres are wound around the tube.
+    Shading goes through the tables and the loader (Table.eval), as a user's renderer does;
+    tables not given with --table are exported in memory and not kept (see --save-tables).
+    Prints the written paths on stdout.
+
+    \b
+    fibertab render -o torus.png
+    fibertab render -o torus.png -t silk.exr -l 0,1,1 -l 1,0,0.3 --map weave.png
+    fibertab render -o torus.png --direct         # also report table vs model
+    """
+    from fibertab import exrio, render as rd
+    from fibertab.bumpmap import DEFAULT_SEED, fibrous_map, load_map
+    from fibertab.opencl import Runtime
+    from fibertab.table import from_tabulated, load
+
+    try:
+        exr_path = exr_path if exr_path is not None else output.with_suffix(".exr")
+        if exr_path.resolve() == output.resolve():
+            raise ParameterError("the figure and the EXR image need different file names (give --exr)")
+        if map_image is not None and map_seed is not None:
+            raise ParameterError("--map-seed is for the built-in map; it cannot go with --map IMAGE")
+        w, h = _size(size)
+        settings = rd.Settings(
+            width=w, height=h, samples=samples, elevation=elevation,
+            lights=tuple(_floats(l, 3, "--light") for l in lights) or DEFAULT_LIGHTS,
+            diffuse=_floats(diffuse, 3, "--diffuse"), specular=_floats(specular, 3, "--specular"),
+            ambient=ambient, topology=topology,
+            map_repeat=_ints(map_repeat, 2, "--map-repeat"))
+        if not (math.isfinite(exposure) and exposure > 0.0):
+            raise ParameterError(f"--exposure must be a number > 0; got {exposure}")
+        given = rd.check_tables([load(p) for p in table_paths])
+        exponent = _exponent(exponent, given)
+        for path in (output, exr_path):
+            exrio.check_writable(path, force)
+        missing = [m for m in rd.MODELS_NEEDED if m not in given]
+        if save_tables is not None:
+            if not save_tables.is_dir():
+                raise ParameterError(f"--save-tables: the folder '{save_tables}' does not exist")
+            for m in missing:
+                exrio.check_writable(save_tables / f"{m}.exr", force)
+        if map_image is not None:
+            texels, map_name = load_map(map_image), f"map: {map_image.name}"
+        else:
+            seed = DEFAULT_SEED if map_seed is None else map_seed
+            texels, map_name = fibrous_map(seed), f"built-in map, seed {seed}"
+        runtime = Runtime(device) if (missing or direct == "opencl") else None
+    except FibertabError as exc:
+        raise _fail(exc) from None
+
+    phases = _Phases(quiet)
+    try:
+        sources = {m: f"table {t.path}" for m, t in given.items()}
+        tables = dict(given)
+        if missing:
+            tabs = rd.export_tables(exponent, resolution=resolution, heights=heights, models=missing, runtime=runtime,
+                                    progress=lambda label, cells: phases.start(f"exporting {label}", cells))
+            phases.close()
+            for m, tab in tabs.items():
+                tables[m] = from_tabulated(tab)
+                shape = "x".join(str(a.count) for a in tables[m].axes)
+                sources[m] = f"exported in memory, {shape}" + (" (folded: a quarter computed)" if tab.spec.folded else "")
+                if save_tables is not None:
+                    path = exrio.write_table(save_tables / f"{m}.exr", tab, overwrite=force)
+                    sources[m] += f", saved to {path}"
+                    click.echo(str(path))
+        scene = rd.Scene(settings, texels)
+        shaders: dict[str, Any] = {m: rd.TableShader(t) for m, t in tables.items()}
+        result = rd.render(scene, shaders, progress=phases.start("shading through the tables", scene.work()))
+        phases.close()
+        report: list[str] = []
+        if direct is not None:
+            twins = {m: rd.DirectShader.like(s, direct, runtime) for m, s in shaders.items()}
+            direct_result = rd.render(scene, twins, progress=phases.start(f"shading from the models ({direct})",
+                                                                          scene.work()))
+            phases.close()
+            report = _report(rd, result, direct_result, tables, direct)
+            shown = direct_result
+        else:
+            shown = result
+        params = {m: t.parameters for m, t in tables.items()}
+        notes = rd.row_notes(params, settings, map_name)
+        png = rd.figure(shown, exposure=exposure, row_notes=notes)
+        attrs = rd.exr_attributes(shown, {r.key: ("direct: " + direct) if direct else sources[r.model]
+                                          for r in shown.rows},
+                                  {"parameters": params, "map": map_name, "exposure_of_png": exposure})
+        exr_written = rd.write_exr(exr_path, shown.grid(), attributes=attrs, overwrite=force)
+        png_written = rd.write_png(output, png, overwrite=force)
+    except FibertabError as exc:
+        phases.close(failed=True)
+        raise _fail(exc) from None
+    except KeyboardInterrupt:
+        phases.close(failed=True)
+        click.echo("Error: interrupted; the figure was not written", err=True)
+        sys.exit(130)
+    click.echo(str(png_written))
+    click.echo(str(exr_written))
+    for line in report:
+        click.echo(line)
+
+
+def _exponent(exponent: float | None, tables: dict[str, Any]) -> float:
+    """The one specular exponent of the figure: --exponent, else the given tables' common one, else 20."""
+    found = {m: float(t.parameters["exponent"]) for m, t in tables.items() if "exponent" in t.parameters}
+    values = sorted(set(found.values()))
+    if exponent is not None:
+        wrong = [f"{m} (n = {e:g})" for m, e in found.items() if e != exponent]
+        if wrong:
+            raise ParameterError(f"--exponent {exponent:g} differs from the given table(s) {', '.join(wrong)}; "
+                                 "the rows compare models at one exponent")
+        return float(exponent)
+    if len(values) > 1:
+        raise ParameterError("the given tables have different exponents (" +
+                             ", ".join(f"{m}: {e:g}" for m, e in found.items()) + "); the rows compare models "
+                             "at one exponent")
+    if values:
+        return values[0]
+    from fibertab.models import DEFAULT_MODEL, get_model
+
+    return float(get_model(DEFAULT_MODEL).params_type().exponent)
+
+
+def _report(rd: Any, table_result: Any, direct_result: Any, tables: dict[str, Any], backend: str) -> list[str]:
+    """Lines comparing the table render with the direct one, row by row, against the tables' error bound."""
+    diffs = rd.compare(table_result, direct_result)
+    bound = rd.error_bound(table_result, tables)
+    covered = table_result.scene.hits.mask.any(axis=-1)
+    lines = [f"table vs direct ({backend}) render, linear radiance over the torus' pixels:"]
+    for i, d in enumerate(diffs):
+        delta = abs(table_result.image[i] - direct_result.image[i])[:, covered]
+        b = bound[i][:, covered]
+        within = float((delta <= b + 1e-5).mean())
+        lines.append(f"  {d.describe()}; within the tables' interpolation bound at {100 * within:.2f} % "
+                     f"of pixel values (bound: mean {b.mean():.2e}, max {b.max():.2e})")
+    return lines
