@@ -23,6 +23,10 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["DeviceInfo", "Runtime", "QuadratureRule", "kernel_dir", "list_devices", "select_device"]
 
+#: floats per work item on CPU devices that state no preferred width (PoCL vectorises floatN
+#: arithmetic and built-ins; it prefers 16 on AVX-512 machines)
+VECTOR_WIDTH_CPU = 8
+
 INSTALL_HINT = ("install PoCL's CPU driver with `pip install pocl-binary-distribution` "
                 "(fibertab's own install brings it: `pip install fibertab`), or a vendor OpenCL driver")
 
@@ -167,6 +171,23 @@ class Runtime:
             raise DeviceError(f"cannot open OpenCL device {self.info.describe()}: {exc}") from None
         self._programs: dict[tuple[str, tuple[tuple[str, str], ...]], Any] = {}
         self._lock = threading.Lock()
+        self.vector_width = self._vector_width()
+
+    def _vector_width(self) -> int:
+        """Cells per work item: floatN lanes on CPUs (PoCL maps them to SIMD), 1 on GPUs."""
+        env = os.environ.get("FIBERTAB_VECTOR_WIDTH", "").strip()
+        if env:
+            if env not in ("1", "2", "4", "8", "16"):
+                raise DeviceError(f"FIBERTAB_VECTOR_WIDTH must be 1, 2, 4, 8 or 16; got {env!r}")
+            return int(env)
+        if self.info.kind != "cpu":
+            return 1
+        preferred = int(getattr(self.device, "preferred_vector_width_float", 0) or VECTOR_WIDTH_CPU)
+        return max(w for w in (1, 2, 4, 8, 16) if w <= max(preferred, 1))
+
+    def global_size(self, count: int) -> tuple[int]:
+        """The NDRange for ``count`` cells: one work item per vector of cells."""
+        return (max(1, -(-count // self.vector_width)),)
 
     @cached_property
     def kernel_dir(self) -> Path:
@@ -182,7 +203,8 @@ class Runtime:
             path = self.kernel_dir / f"{stem}.cl"
             if not path.is_file():
                 raise KernelError(f"no kernel source {path}")
-            options = [f"-I{self.kernel_dir}"] + [f"-D{k}={v}" for k, v in key[1]]
+            options = ([f"-I{self.kernel_dir}", f"-DFT_W={self.vector_width}"]
+                       + [f"-D{k}={v}" for k, v in key[1]])
             try:
                 prg = cl.Program(self.ctx, path.read_text()).build(options=options)
             except cl.Error as exc:

@@ -173,7 +173,7 @@ def tabulate(
     try:
         for offset in range(0, total, chunk):
             count = min(chunk, total - offset)
-            knl(rt.queue, (count,), None, *consts,
+            knl(rt.queue, rt.global_size(count), None, *consts,
                 np.int32(ntl), np.int32(npl), np.int32(ntv), np.int32(npe),
                 np.int64(offset), np.int32(count), f32(n), f32(p0), f32(p1),
                 dev["diffuse"], dev["specular"])
@@ -240,7 +240,7 @@ def evaluate_cl(
     outs = [cl.Buffer(rt.ctx, mf.WRITE_ONLY, size=count * 4) for _ in range(2)]
     n, p0, p1 = m.kernel_args(params)
     f32 = np.float32
-    cl.Kernel(prg, "ft_evaluate")(rt.queue, (count,), None, *ins, np.int32(count), f32(n), f32(p0), f32(p1), *outs)
+    cl.Kernel(prg, "ft_evaluate")(rt.queue, rt.global_size(count), None, *ins, np.int32(count), f32(n), f32(p0), f32(p1), *outs)
     res = [np.empty(count, np.float32) for _ in range(2)]
     for r, b in zip(res, outs):
         cl.enqueue_copy(rt.queue, r, b, is_blocking=True)

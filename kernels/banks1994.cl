@@ -2,15 +2,16 @@
  * p0: the diffuse compensation exponent (1 = off). */
 #include "fibertab.h"
 
-void ft_model(float theta_l, float phi_l, float theta_v, float phi_e, float H,
-              float n, float p0, float p1, float *i_d, float *i_s)
+void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
+              float n, float p0, float p1, ft_f *i_d, ft_f *i_s)
 {
     ft_dirs d = ft_make_dirs(theta_l, phi_l, theta_v, phi_e);
     /* (2.1) I_d = ρ_L^p */
-    *i_d = p0 == 1.0f ? d.rho_l : powr(d.rho_l, p0);
-    /* (2.2) I_s = max(0, ρ_L ρ_V − L_T V_T)^n */
-    float base = d.rho_l * d.rho_v - d.l_t * d.v_t;
-    *i_s = base > 0.0f ? powr(base, n) : 0.0f;
+    *i_d = p0 == 1.0f ? d.rho_l : exp(p0 * log(d.rho_l));
+    /* (2.2) I_s = max(0, ρ_L ρ_V − L_T V_T)^n = max(0, 1 − x)^n, x = 2 sin²((θ_L + θ_V)/2) */
+    ft_f sh = sin(0.5f * (theta_l + theta_v));
+    ft_f x = 2.0f * sh * sh;
+    *i_s = select((ft_f)0.0f, exp(n * log1p(-fmin(x, 0.99999994f))), x < 1.0f);
 }
 
 #include "ft_entry.h"

@@ -3,7 +3,12 @@
  * Each helper has a NumPy twin of the same name in fibertab/models/_ft.py; read them side by
  * side. Section numbers refer to MODEL.md. Lengths are in fibre radii (r = 1), angles in radians.
  *
+ * Every helper works on ft_f, a vector of FT_W floats: one work item evaluates FT_W table cells
+ * in SIMD lanes (PoCL turns floatN arithmetic and built-ins into wide SIMD; GPUs use FT_W = 1).
+ * Conditions are therefore masks and select(), never branches on per-lane values.
+ *
  * Build options (set by fibertab/opencl.py):
+ *   FT_W            lanes per work item: 1, 2, 4, 8 or 16
  *   FT_LOBE_BLINN   0: Phong R·V lobe (default), 1: Blinn n·h lobe
  *   FT_SPEC_COS     1: multiply the lobe by n·L (reciprocal specular)
  *   FT_BRDF         1: store f = I / (N·L) instead of the intensity I
@@ -13,6 +18,9 @@
 #ifndef FIBERTAB_H
 #define FIBERTAB_H
 
+#ifndef FT_W
+#define FT_W 1
+#endif
 #ifndef FT_LOBE_BLINN
 #define FT_LOBE_BLINN 0
 #endif
@@ -21,6 +29,20 @@
 #endif
 #ifndef FT_BRDF
 #define FT_BRDF 0
+#endif
+
+#define FT_CAT2(a, b) a##b
+#define FT_CAT(a, b) FT_CAT2(a, b)
+#if FT_W == 1
+typedef float ft_f;
+typedef int ft_i;
+#define ft_load(p) (*(p))
+#define ft_store(v, p) (*(p) = (v))
+#else
+typedef FT_CAT(float, FT_W) ft_f;
+typedef FT_CAT(int, FT_W) ft_i;
+#define ft_load(p) FT_CAT(vload, FT_W)(0, p)
+#define ft_store(v, p) FT_CAT(vstore, FT_W)(v, 0, p)
 #endif
 
 #define FT_HALF_PI 1.57079632679489662f
@@ -34,11 +56,11 @@ __constant float ft_breaks[FT_N_BREAKS] = FT_BREAKS;
 
 /* Fibre-frame quantities of one (L, V) pair (1.2). */
 typedef struct {
-    float theta_l, phi_l, theta_v, phi_e;
-    float rho_l, rho_v, l_t, v_t;
+    ft_f theta_l, phi_l, theta_v, phi_e;
+    ft_f rho_l, rho_v, l_t, v_t;
 } ft_dirs;
 
-inline ft_dirs ft_make_dirs(float theta_l, float phi_l, float theta_v, float phi_e)
+inline ft_dirs ft_make_dirs(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e)
 {
     ft_dirs d;
     d.theta_l = theta_l;
@@ -53,12 +75,13 @@ inline ft_dirs ft_make_dirs(float theta_l, float phi_l, float theta_v, float phi
 /* Per-normal specular lobe S(φ) = (1 − x(u))^n, u = φ − peak (3.5), through x = 1 − base
  * computed without cancellation: Phong x = x0 + 2A sin²u, Blinn x = x0 + 2A sin²(u/2). */
 typedef struct {
-    float peak;  /* φ of the maximum */
-    float hsup;  /* S = 0 for |φ − peak| ≥ hsup */
-    float sigma; /* Gaussian width near the peak */
-    float amp;   /* A */
-    float x0;    /* 1 − base at the peak */
-    float n;     /* exponent */
+    ft_f peak;  /* φ of the maximum */
+    ft_f hsup;  /* S = 0 for |φ − peak| ≥ hsup */
+    ft_f sigma; /* Gaussian width near the peak */
+    ft_f amp;   /* A */
+    ft_f x0;    /* 1 − base at the peak */
+    ft_f ce_c, ce_s, cl_c, cl_s; /* cos, sin of (peak − φ_E) and of (peak − φ_L) */
+    float n;    /* exponent */
 } ft_lobe;
 
 inline ft_lobe ft_make_lobe(const ft_dirs *d, float n)
@@ -67,11 +90,11 @@ inline ft_lobe ft_make_lobe(const ft_dirs *d, float n)
     lb.n = n;
 #if FT_LOBE_BLINN
     /* n(φ)·h = cos θ_h' cos(φ − φ_h), h = (L + V)/|L + V| */
-    float h_t = d->l_t + d->v_t;
-    float h_b = d->rho_l * sin(d->phi_l) + d->rho_v * sin(d->phi_e);
-    float h_n = d->rho_l * cos(d->phi_l) + d->rho_v * cos(d->phi_e);
-    float h_perp = hypot(h_b, h_n);
-    float h_len = sqrt(h_perp * h_perp + h_t * h_t);
+    ft_f h_t = d->l_t + d->v_t;
+    ft_f h_b = d->rho_l * sin(d->phi_l) + d->rho_v * sin(d->phi_e);
+    ft_f h_n = d->rho_l * cos(d->phi_l) + d->rho_v * cos(d->phi_e);
+    ft_f h_perp = hypot(h_b, h_n);
+    ft_f h_len = sqrt(h_perp * h_perp + h_t * h_t);
     lb.amp = h_perp / h_len;
     lb.x0 = h_t * h_t / (h_len * (h_len + h_perp)); /* 1 − cos θ_h' */
     lb.peak = atan2(h_b, h_n);
@@ -80,167 +103,164 @@ inline ft_lobe ft_make_lobe(const ft_dirs *d, float n)
 #else
     /* R(φ)·V = cos(θ_L + θ_V) − 2 ρ_L ρ_V sin²(φ − φ*), φ* = (φ_L + φ_E)/2   (1.2) */
     lb.amp = d->rho_l * d->rho_v;
-    float sh = sin(0.5f * (d->theta_l + d->theta_v));
+    ft_f sh = sin(0.5f * (d->theta_l + d->theta_v));
     lb.x0 = 2.0f * sh * sh;
     lb.peak = 0.5f * (d->phi_l + d->phi_e);
-    float top = 1.0f - lb.x0;
-    float ratio = lb.amp > 0.0f ? top / (2.0f * lb.amp) : 0.0f;
-    lb.hsup = top > 0.0f ? asin(sqrt(clamp(ratio, 0.0f, 1.0f))) : 0.0f;
-    lb.sigma = (n > 0.0f && top > 0.0f) ? sqrt(top / (4.0f * n * lb.amp)) : FT_WIDE;
+    ft_f top = 1.0f - lb.x0;
+    ft_f ratio = select((ft_f)0.0f, top / (2.0f * lb.amp), lb.amp > 0.0f);
+    lb.hsup = select((ft_f)0.0f, asin(sqrt(clamp(ratio, 0.0f, 1.0f))), top > 0.0f);
+    lb.sigma = n > 0.0f ? select((ft_f)FT_WIDE, sqrt(top / (4.0f * n * lb.amp)), top > 0.0f)
+                        : (ft_f)FT_WIDE;
 #endif
+    lb.ce_s = sincos(lb.peak - d->phi_e, &lb.ce_c);
+    lb.cl_s = sincos(lb.peak - d->phi_l, &lb.cl_c);
     return lb;
 }
 
-/* S at distance u from the peak */
-inline float ft_lobe_at(const ft_lobe *lb, float u)
+/* S from sin u and cos u, u = φ − peak */
+inline ft_f ft_lobe_sc(const ft_lobe *lb, ft_f su, ft_f cu)
 {
 #if FT_LOBE_BLINN
-    float s = sin(0.5f * u);
+    ft_f s2 = su * su / (2.0f * (1.0f + cu)); /* sin²(u/2), without cancellation */
 #else
-    float s = sin(u);
+    ft_f s2 = su * su;
 #endif
-    float x = fma(2.0f * lb->amp, s * s, lb->x0);
-    return x < 1.0f ? exp(lb->n * log1p(-x)) : 0.0f;
+    ft_f x = fma(2.0f * lb->amp, s2, lb->x0);
+    ft_f S = exp(lb->n * log1p(-fmin(x, 0.99999994f)));
+    return select((ft_f)0.0f, S, x < 1.0f);
+}
+
+/* S at distance u from the peak */
+inline ft_f ft_lobe_at(const ft_lobe *lb, ft_f u)
+{
+    ft_f cu;
+    ft_f su = sincos(u, &cu);
+    return ft_lobe_sc(lb, su, cu);
 }
 
 /* Narrow the unoccluded ψ-range (l_cut, r_cut) of a point set on circle c0 by circle c1,
  * for the 2-D direction (s, c) = (sin φ_w, cos φ_w). (3.3): occluded iff
- * |Δ⊥ + sin ψ| < 1 and cos ψ < Δ∥; for circles that do not overlap this cuts one end. */
-inline void ft_occlude(float2 c0, float2 c1, float s, float c, float *l_cut, float *r_cut)
+ * |Δ⊥ + sin ψ| < 1 and cos ψ < Δ∥; for circles that do not overlap this cuts one end:
+ * from the left when Δ⊥ ≥ 0, from the right when Δ⊥ < 0. */
+inline void ft_occlude(ft_f c0x, ft_f c0y, ft_f c1x, ft_f c1y, ft_f s, ft_f c,
+                       ft_f *l_cut, ft_f *r_cut)
 {
-    float2 dc = c0 - c1;
-    float d_perp = dc.x * c - dc.y * s;
-    float d_par = -(dc.x * s + dc.y * c);
-    if (!(fabs(d_perp) < 2.0f && d_par > 0.0f))
-        return;
-    if (d_perp >= 0.0f) {
-        float e = asin(clamp(1.0f - d_perp, -1.0f, 1.0f));
-        if (d_par < 1.0f)
-            e = fmin(e, -acos(d_par));
-        *l_cut = fmax(*l_cut, e);
-    } else {
-        float st = asin(clamp(-1.0f - d_perp, -1.0f, 1.0f));
-        if (d_par < 1.0f)
-            st = fmax(st, acos(d_par));
-        *r_cut = fmin(*r_cut, st);
-    }
+    ft_f dx = c0x - c1x, dy = c0y - c1y;
+    ft_f d_perp = dx * c - dy * s;
+    ft_f d_par = -(dx * s + dy * c);
+    ft_i active = fabs(d_perp) < 2.0f && d_par > 0.0f;
+    ft_i left = d_perp >= 0.0f;
+    ft_f c_par = acos(clamp(d_par, -1.0f, 1.0f));
+    /* Δ⊥ ≥ 0: occluded ψ ∈ (−π/2, min(asin(1 − Δ⊥), −acos Δ∥)); Δ⊥ < 0: the mirror image */
+    ft_f t = asin(clamp(select(-1.0f - d_perp, 1.0f - d_perp, left), -1.0f, 1.0f));
+    ft_i near = d_par < 1.0f;
+    ft_f e = select(t, fmin(t, -c_par), near);
+    ft_f st = select(t, fmax(t, c_par), near);
+    *l_cut = select(*l_cut, fmax(*l_cut, e), active && left);
+    *r_cut = select(*r_cut, fmin(*r_cut, st), active && !left);
 }
 
-/* The φ-interval [*a, *b] of arc [lo, hi] on circle c0 that faces φ_w and is not occluded
- * by any of the n_occ circles occ[] (b ≤ a: empty). */
-inline void ft_visible_arc(float2 c0, float lo, float hi, const float2 *occ, int n_occ,
-                           float phi_w, float *a, float *b)
+/* The φ-interval [*a, *b] of arc [lo, hi] on circle (cx, cy) that faces φ_w and is not
+ * occluded by any of the n_occ circles (ox[i], oy[i]); b ≤ a: empty. */
+inline void ft_visible_arc(ft_f cx, ft_f cy, ft_f lo, ft_f hi, const ft_f *ox, const ft_f *oy,
+                           int n_occ, ft_f phi_w, ft_f *a, ft_f *b)
 {
-    float c;
-    float s = sincos(phi_w, &c);
-    float l_cut = -FT_HALF_PI, r_cut = FT_HALF_PI;
+    ft_f c;
+    ft_f s = sincos(phi_w, &c);
+    ft_f l_cut = -FT_HALF_PI, r_cut = FT_HALF_PI;
     for (int i = 0; i < n_occ; ++i)
-        ft_occlude(c0, occ[i], s, c, &l_cut, &r_cut);
+        ft_occlude(cx, cy, ox[i], oy[i], s, c, &l_cut, &r_cut);
     *a = fmax(lo, phi_w + l_cut);
     *b = fmin(hi, phi_w + r_cut);
 }
 
 /* The x-interval [*a, *b] of the floor segment [x0, x1] (y = 0) whose rays along φ_w miss
- * the circles occ[]; each occluder cuts the end next to it. */
-inline void ft_visible_floor(float x0, float x1, const float2 *occ, int n_occ, float phi_w,
-                             float *a, float *b)
+ * the circles (ox[i], oy[i]); each occluder cuts the end next to it. */
+inline void ft_visible_floor(float x0, float x1, const float *ox, const float *oy, int n_occ,
+                             ft_f phi_w, ft_f *a, ft_f *b)
 {
-    float c;
-    float s = sincos(phi_w, &c);
+    ft_f c;
+    ft_f s = sincos(phi_w, &c);
     *a = x0;
     *b = x1;
     for (int i = 0; i < n_occ; ++i) {
-        float ox = occ[i].x, oy = occ[i].y;
-        float lo = ox - (oy * s + 1.0f) / c;
-        float hi = ox + (1.0f - oy * s) / c;
-        if (s > 0.0f)
-            hi = fmin(hi, ox + oy * c / s);
-        else if (s < 0.0f)
-            lo = fmax(lo, ox + oy * c / s);
-        else if (oy <= 0.0f)
-            continue;
-        if (hi <= lo)
-            continue;
-        if (hi >= *b)
-            *b = fmin(*b, lo);
-        else if (lo <= *a)
-            *a = fmax(*a, hi);
+        ft_f lo = ox[i] - (oy[i] * s + 1.0f) / c;
+        ft_f hi = ox[i] + (1.0f - oy[i] * s) / c;
+        ft_f ahead = ox[i] + oy[i] * c / s;
+        hi = select(hi, fmin(hi, ahead), s > 0.0f);
+        lo = select(lo, fmax(lo, ahead), s < 0.0f);
+        ft_i empty = hi <= lo;
+        if (oy[i] <= 0.0f) /* a vertical ray passes a circle centred at or below the floor */
+            empty = empty || s == 0.0f;
+        ft_i cut_right = !empty && hi >= *b;
+        ft_i cut_left = !empty && !cut_right && lo <= *a;
+        *b = select(*b, fmin(*b, lo), cut_right);
+        *a = select(*a, fmax(*a, hi), cut_left);
     }
 }
 
-/* Antiderivative of cos(φ − φ_L) cos(φ − φ_E) (3.4). */
-inline float ft_F(float phi, const ft_dirs *d)
+/* F(b) − F(a) of the antiderivative F of cos(φ − φ_L) cos(φ − φ_E) (3.4), without cancelling
+ * the two O(1) values: with w = b − a, ½ w cos(φ_L − φ_E) + ½ sin w cos(a + b − φ_L − φ_E). */
+inline ft_f ft_F_diff(ft_f a, ft_f b, const ft_dirs *d)
 {
-    return 0.5f * phi * cos(d->phi_l - d->phi_e) + 0.25f * sin(2.0f * phi - d->phi_l - d->phi_e);
-}
-
-/* F(b) − F(a) without cancelling the two O(1) values of F: with w = b − a,
- * ½ w cos(φ_L − φ_E) + ½ sin w cos(a + b − φ_L − φ_E). */
-inline float ft_F_diff(float a, float b, const ft_dirs *d)
-{
-    float w = b - a;
+    ft_f w = b - a;
     return 0.5f * (w * cos(d->phi_l - d->phi_e) + sin(w) * cos((a - d->phi_l) + (b - d->phi_e)));
 }
 
-/* The specular integrand S(φ) cos(φ − φ_E) [ρ_L cos(φ − φ_L)] at φ = peak + u. */
-inline float ft_spec_integrand(const ft_lobe *lb, const ft_dirs *d, float u, float phi)
+/* The specular integrand S(φ) cos(φ − φ_E) [ρ_L cos(φ − φ_L)] at φ = peak + sign·u. */
+inline ft_f ft_spec_integrand(const ft_lobe *lb, const ft_dirs *d, ft_f u, float sign)
 {
-    float g = ft_lobe_at(lb, u) * cos(phi - d->phi_e);
+    ft_f cu;
+    ft_f su = sincos(u, &cu);
+    ft_f g = ft_lobe_sc(lb, su, cu);
+    g *= lb->ce_c * cu - sign * lb->ce_s * su;
 #if FT_SPEC_COS
-    g *= d->rho_l * cos(phi - d->phi_l);
+    g *= d->rho_l * (lb->cl_c * cu - sign * lb->cl_s * su);
 #endif
     return g;
 }
 
 /* ∫ over one side of the peak, u ∈ [u0, u1] from it, in pieces cut at ft_breaks·σ. */
-inline float ft_spec_side(const ft_lobe *lb, const ft_dirs *d, float sign, float u0, float u1)
+inline ft_f ft_spec_side(const ft_lobe *lb, const ft_dirs *d, float sign, ft_f u0, ft_f u1)
 {
-    float total = 0.0f;
-    float lo = u0;
+    ft_f total = 0.0f;
+    ft_f lo = u0;
     for (int k = 1; k <= FT_N_BREAKS; ++k) {
-        float hi = k < FT_N_BREAKS ? clamp(ft_breaks[k] * lb->sigma, u0, u1) : u1;
-        float hl = 0.5f * (hi - lo);
-        if (hl > 0.0f) {
-            float mid = 0.5f * (hi + lo);
-            float sum = 0.0f;
-            for (int j = 0; j < FT_GL_N; ++j) {
-                float u = fma(hl, ft_gl_x[j], mid);
-                sum += ft_gl_w[j] * ft_spec_integrand(lb, d, u, fma(sign, u, lb->peak));
-            }
-            total += hl * sum;
-        }
+        ft_f hi = k < FT_N_BREAKS ? clamp(ft_breaks[k] * lb->sigma, u0, u1) : u1;
+        ft_f hl = 0.5f * (hi - lo); /* ≥ 0; an empty piece adds 0 */
+        ft_f mid = 0.5f * (hi + lo);
+        ft_f sum = 0.0f;
+        for (int j = 0; j < FT_GL_N; ++j)
+            sum += ft_gl_w[j] * ft_spec_integrand(lb, d, fma(hl, ft_gl_x[j], mid), sign);
+        total = fma(hl, sum, total);
         lo = fmax(lo, hi);
     }
     return total;
 }
 
 /* ∫_a^b S(φ) cos(φ − φ_E) [ρ_L cos(φ − φ_L)] dφ (3.6), split at the peak. */
-inline float ft_spec_integral(const ft_lobe *lb, const ft_dirs *d, float a, float b)
+inline ft_f ft_spec_integral(const ft_lobe *lb, const ft_dirs *d, ft_f a, ft_f b)
 {
     a = fmax(a, lb->peak - lb->hsup);
     b = fmin(b, lb->peak + lb->hsup);
-    if (!(b > a))
-        return 0.0f;
-    float total = 0.0f;
-    if (b > lb->peak)
-        total += ft_spec_side(lb, d, 1.0f, fmax(a, lb->peak) - lb->peak, b - lb->peak);
-    if (a < lb->peak)
-        total += ft_spec_side(lb, d, -1.0f, lb->peak - fmin(b, lb->peak), lb->peak - a);
-    return total;
+    /* each side of the peak as distances [u0, u1] from it; empty sides have u1 = u0 */
+    ft_f r0 = fmax(a, lb->peak) - lb->peak;
+    ft_f r1 = fmax(b - lb->peak, r0);
+    ft_f l0 = lb->peak - fmin(b, lb->peak);
+    ft_f l1 = fmax(lb->peak - a, l0);
+    return ft_spec_side(lb, d, 1.0f, r0, r1) + ft_spec_side(lb, d, -1.0f, l0, l1);
 }
 
 /* Add one arc's diffuse J and specular integral over its visible-and-lit interval. */
-inline void ft_arc_terms(float2 c0, float lo, float hi, const float2 *occ, int n_occ,
-                         const ft_dirs *d, const ft_lobe *lb, float *J, float *S)
+inline void ft_arc_terms(ft_f cx, ft_f cy, ft_f lo, ft_f hi, const ft_f *ox, const ft_f *oy,
+                         int n_occ, const ft_dirs *d, const ft_lobe *lb, ft_f *J, ft_f *S)
 {
-    float av, bv, al, bl;
-    ft_visible_arc(c0, lo, hi, occ, n_occ, d->phi_e, &av, &bv);
-    ft_visible_arc(c0, lo, hi, occ, n_occ, d->phi_l, &al, &bl);
-    float a = fmax(av, al), b = fmin(bv, bl);
-    if (b > a) {
-        *J += ft_F_diff(a, b, d);
-        *S += ft_spec_integral(lb, d, a, b);
-    }
+    ft_f av, bv, al, bl;
+    ft_visible_arc(cx, cy, lo, hi, ox, oy, n_occ, d->phi_e, &av, &bv);
+    ft_visible_arc(cx, cy, lo, hi, ox, oy, n_occ, d->phi_l, &al, &bl);
+    ft_f a = fmax(av, al), b = fmax(fmin(bv, bl), a); /* b = a: empty, adds 0 */
+    *J += ft_F_diff(a, b, d);
+    *S += ft_spec_integral(lb, d, a, b);
 }
 
 #endif /* FIBERTAB_H */

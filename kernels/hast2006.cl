@@ -2,31 +2,28 @@
  * H: the height the high fibres have climbed, in [0, √3]. */
 #include "fibertab.h"
 
-void ft_model(float theta_l, float phi_l, float theta_v, float phi_e, float H,
-              float n, float p0, float p1, float *i_d, float *i_s)
+void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
+              float n, float p0, float p1, ft_f *i_d, ft_f *i_s)
 {
     ft_dirs d = ft_make_dirs(theta_l, phi_l, theta_v, phi_e);
     ft_lobe lb = ft_make_lobe(&d, n);
 
     /* (5): H = 2 sin β; low fibres at (2ka, 0), high ones at ((2k+1)a, H), a = 2 cos β */
     H = clamp(H, 0.0f, FT_SQRT3);
-    float beta = asin(0.5f * H);
-    float a = sqrt(fmax(0.0f, 4.0f - H * H));
-    float J = 0.0f, S = 0.0f;
+    ft_f beta = asin(0.5f * H);
+    ft_f a = sqrt(fmax(0.0f, 4.0f - H * H));
+    ft_f J = 0.0f, S = 0.0f;
 
     /* low fibre (0, 0): exposed |φ| ≤ π/2 − β, hidden by high(±a) */
-    float2 occ_low[2] = {(float2)(-a, H), (float2)(a, H)};
-    ft_arc_terms((float2)(0.0f, 0.0f), -(FT_HALF_PI - beta), FT_HALF_PI - beta,
-                 occ_low, 2, &d, &lb, &J, &S);
+    ft_f lox[2] = {-a, a}, loy[2] = {H, H};
+    ft_arc_terms(0.0f, 0.0f, -(FT_HALF_PI - beta), FT_HALF_PI - beta, lox, loy, 2, &d, &lb, &J, &S);
 
     /* high fibre (a, H): exposed |φ| ≤ π/2 + β, hidden by low(0), low(2a), high(−a), high(3a) */
-    float2 occ_high[4] = {(float2)(0.0f, 0.0f), (float2)(2.0f * a, 0.0f),
-                          (float2)(-a, H), (float2)(3.0f * a, H)};
-    ft_arc_terms((float2)(a, H), -(FT_HALF_PI + beta), FT_HALF_PI + beta,
-                 occ_high, 4, &d, &lb, &J, &S);
+    ft_f hix[4] = {0.0f, 2.0f * a, -a, 3.0f * a}, hiy[4] = {0.0f, 0.0f, H, H};
+    ft_arc_terms(a, H, -(FT_HALF_PI + beta), FT_HALF_PI + beta, hix, hiy, 4, &d, &lb, &J, &S);
 
     /* normalised by the projected width P cos φ_E, P = 2a (3.2) */
-    float den = 2.0f * a * cos(phi_e);
+    ft_f den = 2.0f * a * cos(phi_e);
     *i_d = d.rho_l * J / den;
     *i_s = S / den;
 }

@@ -2,39 +2,37 @@
  * Twin of fibertab/models/poulin1990.py. p0: spacing d ≥ 2, p1: axis height h ∈ (−1, 1]. */
 #include "fibertab.h"
 
-void ft_model(float theta_l, float phi_l, float theta_v, float phi_e, float H,
-              float n, float p0, float p1, float *i_d, float *i_s)
+void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
+              float n, float p0, float p1, ft_f *i_d, ft_f *i_s)
 {
     float d_sp = p0, h = p1;
     ft_dirs d = ft_make_dirs(theta_l, phi_l, theta_v, phi_e);
     ft_lobe lb = ft_make_lobe(&d, n);
-    float J = 0.0f, S = 0.0f;
+    ft_f J = 0.0f, S = 0.0f;
 
     /* cylinder 0, exposed where cos φ > −h, hidden by its neighbours at ±d */
     float top = acos(-h);
-    float2 occ_cyl[2] = {(float2)(-d_sp, h), (float2)(d_sp, h)};
-    ft_arc_terms((float2)(0.0f, h), -top, top, occ_cyl, 2, &d, &lb, &J, &S);
+    ft_f ox[2] = {-d_sp, d_sp}, oy[2] = {h, h};
+    ft_arc_terms(0.0f, h, -top, top, ox, oy, 2, &d, &lb, &J, &S);
 
     /* the floor x ∈ [w, d − w] between cylinders 0 and d; its normal is N (φ = 0) */
     float w = sqrt(fmax(0.0f, 1.0f - h * h));
     if (d_sp - 2.0f * w > 0.0f) {
-        float2 occ_floor[2] = {(float2)(0.0f, h), (float2)(d_sp, h)};
-        float av, bv, al, bl;
-        ft_visible_floor(w, d_sp - w, occ_floor, 2, d.phi_e, &av, &bv);
-        ft_visible_floor(w, d_sp - w, occ_floor, 2, d.phi_l, &al, &bl);
-        float len = fmax(0.0f, fmin(bv, bl) - fmax(av, al));
-        if (len > 0.0f) {
-            float cl = cos(phi_l), ce = cos(phi_e);
-            J += cl * ce * len;
-            float s0 = ft_lobe_at(&lb, -lb.peak) * ce;
+        float fx[2] = {0.0f, d_sp}, fy[2] = {h, h};
+        ft_f av, bv, al, bl;
+        ft_visible_floor(w, d_sp - w, fx, fy, 2, d.phi_e, &av, &bv);
+        ft_visible_floor(w, d_sp - w, fx, fy, 2, d.phi_l, &al, &bl);
+        ft_f len = fmax(0.0f, fmin(bv, bl) - fmax(av, al));
+        ft_f cl = cos(phi_l), ce = cos(phi_e);
+        J += cl * ce * len;
+        ft_f s0 = ft_lobe_at(&lb, -lb.peak) * ce;
 #if FT_SPEC_COS
-            s0 *= d.rho_l * cl;
+        s0 *= d.rho_l * cl;
 #endif
-            S += s0 * len;
-        }
+        S += s0 * len;
     }
 
-    float den = d_sp * cos(phi_e);
+    ft_f den = d_sp * cos(phi_e);
     *i_d = d.rho_l * J / den;
     *i_s = S / den;
 }
