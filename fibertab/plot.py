@@ -22,6 +22,7 @@ functions that need them, so that ``import fibertab`` (and this module) stays li
 
 from __future__ import annotations
 
+import abc
 import math
 import os
 import sys
@@ -126,7 +127,7 @@ def channel_title(settings: LobeSettings, lines: bool = False) -> str:
     return f"log₁₀(1 + x),\nx = {name}" if lines else f"log₁₀(1 + {name})"
 
 
-class LobeSource:
+class LobeSource(abc.ABC):
     """Diffuse and specular values at fibre-frame angles (radians): a table or a model."""
 
     #: shown in titles and legends
@@ -140,13 +141,14 @@ class LobeSource:
     #: the only H of a 4-D table of a model with a height
     fixed_height: float | None = None
 
+    @abc.abstractmethod
     def values(self, theta_l: ArrayLike, phi_l: ArrayLike, theta_v: ArrayLike, phi_e: ArrayLike,
                H: float) -> tuple[Array, Array]:
-        raise NotImplementedError
+        """(diffuse, specular) at the angles (broadcast together) and the height H."""
 
+    @abc.abstractmethod
     def peak(self, channel: str, weights: tuple[float, float]) -> float:
         """The largest value of the channel over the source's domain (sets the lobes' scale)."""
-        raise NotImplementedError
 
 
 class TableSource(LobeSource):
@@ -443,11 +445,12 @@ class LobeView:
         self.settings = replace(settings, H=self.H if self._takes_height else None)
         if scale not in ("global", "lobe"):
             try:
-                scale = float(scale)
+                number = float(scale)
             except (TypeError, ValueError):
-                scale = -1.0
-            if not (math.isfinite(scale) and scale > 0):
+                number = -1.0
+            if not (math.isfinite(number) and number > 0):
                 raise ParameterError(f"the scale is 'global', 'lobe' or a positive number; got {scale!r}")
+            scale = number
         self._scale: float | str = scale
         self._lobe_max = 0.0
         self.font = _font_file()

@@ -360,3 +360,21 @@ def test_screenshot_writes_the_png(table5, tmp_path):
 def test_an_overlay_model_without_an_overlay_is_refused(table5):
     with pytest.raises(ParameterError, match="without an overlay"):
         plot.make_sources(table5, model="banks1994", overlay=False)
+
+
+@pytest.mark.parametrize("scale", ["lobe", 0.5])
+def test_the_lobe_scale_is_its_own_maximum_or_a_given_number(scale):
+    view = plot.lobe_view(model="banks1994", channel="specular", theta_l=30.0, scale=scale, resolution=12,
+                          slices=False, widgets=False, off_screen=True, window_size=SIZE)
+    try:
+        radius = np.linalg.norm(view.lobe.points, axis=1)
+        values = view.lobe.point_data["value"]
+        if scale == "lobe":
+            assert radius.max() == pytest.approx(1.0)
+            view.set_theta_l(60.0)  # another light: its lobe fills the view again
+            assert np.linalg.norm(view.lobe.points, axis=1).max() == pytest.approx(1.0)
+        else:
+            np.testing.assert_allclose(radius * scale, values, rtol=1e-12, atol=1e-15)
+            assert view.lobe_actor.mapper.scalar_range == pytest.approx((0.0, scale))
+    finally:
+        view.close()
