@@ -95,9 +95,12 @@ def atomic_path(path: Path, overwrite: bool) -> Iterator[Path]:
     On any exception (KeyboardInterrupt and SystemExit included) the temporary file is removed.
     Without ``overwrite`` the final rename refuses to replace a file that appeared meanwhile.
     """
-    fd, tmp_name = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=".exr", dir=path.parent)
+    fd, tmp_name = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=path.suffix or ".tmp", dir=path.parent)
     os.close(fd)
     tmp = Path(tmp_name)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
     try:
         yield tmp
         with open(tmp, "rb") as fh:

@@ -143,18 +143,38 @@ def _kernel_defines(spec: TableSpec) -> dict[str, object]:
     return defines
 
 
-def tabulate(
-    spec: TableSpec, runtime: Runtime | None = None, *, chunk: int = DEFAULT_CHUNK,
-    progress: Progress | None = None,
-) -> Tabulated:
-    """Sample ``spec`` on an OpenCL device.
+def _symmetric(axis: Axis) -> bool:
+    s = axis.samples
+    return bool(np.allclose(s, -s[::-1], rtol=0, atol=1e-12))
 
-    The kernel runs over ``chunk`` cells at a time, each chunk copied into the final arrays, so
-    peak memory is the output plus one chunk. ``progress(cells_done)`` is called after each chunk.
+
+def can_mirror(spec: TableSpec) -> bool:
+    """Whether the mirror symmetries of MODEL.md §8.1 let the kernel compute only θ_L > 0, φ_L > 0."""
+    if spec.folded:
+        return False  # a folded table stores just that quarter already
+    names = ("theta_l", "phi_l", "theta_v", "phi_e")
+    return (spec.axis("theta_l").count % 2 == 0 and spec.axis("phi_l").count % 2 == 0
+            and all(_symmetric(spec.axis(n)) for n in names))
+
+
+def quarter_spec(spec: TableSpec) -> TableSpec:
+    """The fundamental domain θ_L > 0, φ_L > 0 of a mirrorable spec, as a folded spec."""
+    axes = list(spec.axes)
+    for k, a in enumerate(axes):
+        if a.name in ("theta_l", "phi_l"):
+            axes[k] = Axis(a.name, a.samples[a.count // 2:], a.sampling, a.domain, True)
+    return TableSpec(spec.model, spec.params, tuple(axes), spec.quantity, spec.precision,
+                     spec.fixed_height, spec.channels)
+
+
+def _launch_chunks(spec: TableSpec, rt: Runtime, chunk: int):
+    """Run the kernel over ``spec``'s cells ``chunk`` at a time; yield (offset, count, arrays).
+
+    Two sets of device and staging buffers alternate, so that the host consumes one chunk while
+    the device computes the next. The yielded arrays are reused: copy what you need.
     """
     import pyopencl as cl
 
-    rt = runtime if runtime is not None else get_runtime()
     model = spec.model_obj
     prg = rt.program(model.name, _kernel_defines(spec))
     n, p0, p1 = model.kernel_args(spec.params)
@@ -166,27 +186,77 @@ def tabulate(
               for v in (spec.axis("theta_l").samples, spec.axis("phi_l").samples,
                         spec.axis("theta_v").samples, spec.axis("phi_e").samples, spec.heights)]
     chunk = max(1, min(int(chunk), total))
-    out = {c: np.empty(total, dtype=spec.dtype) for c in spec.channels}
-    staging = {c: np.empty(chunk, dtype=f32) for c in spec.channels}
-    dev = {c: cl.Buffer(rt.ctx, mf.WRITE_ONLY, size=chunk * 4) for c in spec.channels}
+    sets = [({c: np.empty(chunk, dtype=f32) for c in spec.channels},
+             {c: cl.Buffer(rt.ctx, mf.WRITE_ONLY, size=chunk * 4) for c in spec.channels})
+            for _ in range(2)]
     knl = cl.Kernel(prg, "ft_tabulate")
+    pending = None
     try:
-        for offset in range(0, total, chunk):
+        for k, offset in enumerate(range(0, total, chunk)):
             count = min(chunk, total - offset)
+            staging, dev = sets[k % 2]
             knl(rt.queue, rt.global_size(count), None, *consts,
                 np.int32(ntl), np.int32(npl), np.int32(ntv), np.int32(npe),
                 np.int64(offset), np.int32(count), f32(n), f32(p0), f32(p1),
                 dev["diffuse"], dev["specular"])
-            for c in spec.channels:
-                cl.enqueue_copy(rt.queue, staging[c][:count], dev[c], is_blocking=True)
-                out[c][offset:offset + count] = staging[c][:count]
-            if progress is not None:
-                progress(count)
+            events = [cl.enqueue_copy(rt.queue, staging[c][:count], dev[c], is_blocking=False)
+                      for c in spec.channels]
+            if pending is not None:
+                cl.wait_for_events(pending[0])
+                yield pending[1:]
+            pending = (events, offset, count, {c: v[:count] for c, v in staging.items()})
+        if pending is not None:
+            cl.wait_for_events(pending[0])
+            yield pending[1:]
     except cl.Error as exc:
         raise KernelError(f"the {model.name} kernel failed on {rt.info.name}: {exc}") from None
     finally:
-        for b in list(dev.values()) + consts:
+        rt.queue.finish()
+        for _, dev in sets:
+            for b in dev.values():
+                b.release()
+        for b in consts:
             b.release()
+
+
+def tabulate(
+    spec: TableSpec, runtime: Runtime | None = None, *, chunk: int = DEFAULT_CHUNK,
+    progress: Progress | None = None, mirror: bool = True,
+) -> Tabulated:
+    """Sample ``spec`` on an OpenCL device.
+
+    The kernel runs over ``chunk`` cells at a time, each chunk copied into the final arrays, so
+    peak memory is the output plus two chunks. ``progress(cells_done)`` is called after each chunk.
+    With ``mirror`` (the default) and symmetric axes of even θ_L and φ_L resolution, the kernel
+    computes only the quarter θ_L > 0, φ_L > 0 and the exact mirror symmetries of every model
+    (MODEL.md §8.1) fill in the rest: a quarter of the work, and tables exactly symmetric.
+    """
+    rt = runtime if runtime is not None else get_runtime()
+    out = {c: np.empty(spec.cells, dtype=spec.dtype) for c in spec.channels}
+    if mirror and can_mirror(spec):
+        quarter = quarter_spec(spec)
+        nh, ntl, ntv, npl, npe = spec.storage_shape
+        h_tl, h_pl = ntl // 2, npl // 2
+        slab = ntv * h_pl * npe  # quarter cells per (H, θ_L) pair
+        full = {c: v.reshape(nh, ntl, ntv, npl, npe) for c, v in out.items()}
+        for offset, count, arrays in _launch_chunks(quarter, rt, max(1, chunk // slab) * slab):
+            for c, vals in arrays.items():
+                q = vals.reshape(-1, ntv, h_pl, npe)
+                for r in range(q.shape[0]):
+                    i_h, i = divmod(offset // slab + r, h_tl)
+                    f = q[r]
+                    full[c][i_h, h_tl + i, :, h_pl:, :] = f
+                    full[c][i_h, h_tl + i, :, :h_pl, :] = f[:, ::-1, ::-1]  # B → −B
+                    full[c][i_h, h_tl - 1 - i, :, h_pl:, :] = f[::-1]  # T → −T
+                    full[c][i_h, h_tl - 1 - i, :, :h_pl, :] = f[::-1, ::-1, ::-1]
+            if progress is not None:
+                progress(4 * count)
+    else:
+        for offset, count, arrays in _launch_chunks(spec, rt, chunk):
+            for c, vals in arrays.items():
+                out[c][offset:offset + count] = vals
+            if progress is not None:
+                progress(count)
     shape = spec.image_shape
     return Tabulated(spec, {c: v.reshape(shape) for c, v in out.items()}, rt.info.name)
 

@@ -185,3 +185,12 @@ def test_interrupted_write_leaves_nothing(small_tab, tmp_path, monkeypatch, exc)
         exrio.write_table(target, small_tab)
     assert not target.exists()
     assert list(tmp_path.iterdir()) == []  # the temporary file is gone too
+
+
+def test_written_files_get_the_usual_permissions(small_tab, tmp_path):
+    import os
+
+    umask = os.umask(0)
+    os.umask(umask)
+    p = exrio.write_table(tmp_path / "t.exr", small_tab)
+    assert p.stat().st_mode & 0o777 == 0o666 & ~umask

@@ -14,10 +14,12 @@ TOL = 2e-5
 N = 10  # samples per angle axis (symmetric about 0: cell centres)
 
 
-def table(model, runtime, quantity="intensity", params=None, heights=5, fold=False):
+def table(model, runtime, quantity="intensity", params=None, heights=5, fold=False, mirror=False):
+    """A small table; by default every cell computed by the kernel (no mirroring), so that the
+    symmetries tested below are the kernels' and the model's, not the exporter's."""
     spec = make_spec(model, params, theta_l=N, phi_l=N, theta_v=N, phi_e=N, heights=heights,
                      quantity=quantity, fold=fold)
-    return from_tabulated(tabulate(spec, runtime))
+    return from_tabulated(tabulate(spec, runtime, mirror=mirror))
 
 
 MODELS = ["banks1994", "poulin1990", "hast2006"]
@@ -90,3 +92,23 @@ def test_folded_table_unfolds_to_the_full_table(model, runtime):
     np.testing.assert_allclose(folded.data, full.data, rtol=0, atol=TOL)
     # the stored half is computed, not mirrored: bit-identical to the full table there
     np.testing.assert_array_equal(folded.data[N // 2:, N // 2:], full.data[N // 2:, N // 2:])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_mirrored_export_equals_direct_tabulation(model, runtime):
+    """The exporter computes θ_L > 0, φ_L > 0 and mirrors the rest: same table, exactly symmetric."""
+    direct = table(model, runtime).data
+    mirrored = table(model, runtime, mirror=True).data
+    np.testing.assert_allclose(mirrored, direct, rtol=0, atol=TOL)
+    np.testing.assert_array_equal(mirrored, mirrored[:, ::-1, :, ::-1])
+    np.testing.assert_array_equal(mirrored, mirrored[::-1, :, ::-1])
+
+
+def test_odd_resolutions_are_computed_in_full(runtime):
+    from fibertab.tabulate import can_mirror
+
+    spec = make_spec("hast2006", theta_l=7, phi_l=8, theta_v=6, phi_e=6, heights=2)
+    assert not can_mirror(spec)
+    assert can_mirror(make_spec("hast2006", theta_l=8, phi_l=8, theta_v=5, phi_e=7, heights=2))
+    t = from_tabulated(tabulate(spec, runtime))
+    np.testing.assert_allclose(t.data, t.data[::-1, :, ::-1], rtol=0, atol=TOL)
