@@ -144,12 +144,20 @@ class QuadratureRule:
     """The specular quadrature of the kernels: Gauss–Legendre with ``nodes`` points on each
     piece, pieces cut at ``breaks`` lobe widths σ from the peak, then to the end of the support."""
 
-    nodes: int = 8
+    nodes: int = 6
     breaks: tuple[float, ...] = (0.0, 1.5, 4.0)
 
     @classmethod
     def for_exponent(cls, exponent: float) -> "QuadratureRule":
-        return cls()
+        """The cheapest rule that keeps the specular within 1e-5 of the reference for this
+        exponent (tests/test_kernels.py checks each class against the float64 reference):
+        a lobe wider than the visible arcs needs one piece; narrower lobes need pieces at
+        ~2σ, then at 1.5σ and 4σ."""
+        if exponent < 10.0:
+            return cls(8, (0.0,))
+        if exponent < 50.0:
+            return cls(8, (0.0, 2.5))
+        return cls(6, (0.0, 1.5, 4.0))
 
     def options(self) -> dict[str, str]:
         x, w = np.polynomial.legendre.leggauss(self.nodes)

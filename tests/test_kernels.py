@@ -25,7 +25,8 @@ TOLERANCES = {
     "poulin1990": (2e-6, 2e-5),
     "hast2006": (2e-6, 2e-5),
 }
-SPEC_EXPONENTS = [0.0, 1.0, 20.0, 100.0, 1000.0]
+# covering each class of QuadratureRule.for_exponent, at both ends
+SPEC_EXPONENTS = [0.0, 1.0, 9.9, 10.0, 20.0, 49.0, 50.0, 100.0, 1000.0, 1e4]
 # Near a grazing view the values are ratios of two vanishing quantities (J over the visible
 # width P cos φ_E); float32 endpoints then cost about 1e-8 / cos φ_E (1e-5 at 0.06° from the horizon).
 GRAZING = 2e-8
