@@ -45,6 +45,11 @@ typedef FT_CAT(int, FT_W) ft_i;
 #define ft_store(v, p) FT_CAT(vstore, FT_W)(v, 0, p)
 #endif
 
+/* a·b + c. Not the fma() built-in: PoCL implements it for vectors far slower (22 vs 206
+ * GFLOP/s for float16 here, bench/bench_speed.py) than the FMA instructions that the compiler
+ * contracts a·b + c into (OpenCL C contracts by default). */
+#define ft_fma(a, b, c) ((a) * (b) + (c))
+
 #define FT_HALF_PI 1.57079632679489662f
 #define FT_SQRT3 1.73205080756887729f
 /* stands in for an infinite lobe width (exponent 0); no fast-math, but keep it finite */
@@ -125,7 +130,7 @@ inline ft_f ft_lobe_sc(const ft_lobe *lb, ft_f su, ft_f cu)
 #else
     ft_f s2 = su * su;
 #endif
-    ft_f x = fma(2.0f * lb->amp, s2, lb->x0);
+    ft_f x = ft_fma(2.0f * lb->amp, s2, lb->x0);
     ft_f S = exp(lb->n * log1p(-fmin(x, 0.99999994f)));
     return select((ft_f)0.0f, S, x < 1.0f);
 }
@@ -207,11 +212,23 @@ inline ft_f ft_F_diff(ft_f a, ft_f b, const ft_dirs *d)
     return 0.5f * (w * cos(d->phi_l - d->phi_e) + sin(w) * cos((a - d->phi_l) + (b - d->phi_e)));
 }
 
+/* sin u and cos u for |u| ≤ π/2 (the quadrature nodes never lie further from the peak):
+ * Taylor polynomials to u¹¹ and u¹², whose first omitted terms are below 6e-8 there. Cheaper
+ * than the sincos() built-in, which reduces any argument first. */
+inline ft_f ft_sincos_small(ft_f u, ft_f *c)
+{
+    ft_f u2 = u * u;
+    *c = ft_fma(u2, ft_fma(u2, ft_fma(u2, ft_fma(u2, ft_fma(u2, ft_fma(u2, 2.08767570e-9f, -2.75573192e-7f),
+                 2.48015873e-5f), -1.38888889e-3f), 4.16666667e-2f), -0.5f), 1.0f);
+    return u * ft_fma(u2, ft_fma(u2, ft_fma(u2, ft_fma(u2, ft_fma(u2, -2.50521084e-8f, 2.75573192e-6f),
+                 -1.98412698e-4f), 8.33333333e-3f), -1.66666667e-1f), 1.0f);
+}
+
 /* The specular integrand S(φ) cos(φ − φ_E) [ρ_L cos(φ − φ_L)] at φ = peak + sign·u. */
 inline ft_f ft_spec_integrand(const ft_lobe *lb, const ft_dirs *d, ft_f u, float sign)
 {
     ft_f cu;
-    ft_f su = sincos(u, &cu);
+    ft_f su = ft_sincos_small(u, &cu);
     ft_f g = ft_lobe_sc(lb, su, cu);
     g *= lb->ce_c * cu - sign * lb->ce_s * su;
 #if FT_SPEC_COS
@@ -231,8 +248,8 @@ inline ft_f ft_spec_side(const ft_lobe *lb, const ft_dirs *d, float sign, ft_f u
         ft_f mid = 0.5f * (hi + lo);
         ft_f sum = 0.0f;
         for (int j = 0; j < FT_GL_N; ++j)
-            sum += ft_gl_w[j] * ft_spec_integrand(lb, d, fma(hl, ft_gl_x[j], mid), sign);
-        total = fma(hl, sum, total);
+            sum += ft_gl_w[j] * ft_spec_integrand(lb, d, ft_fma(hl, ft_gl_x[j], mid), sign);
+        total = ft_fma(hl, sum, total);
         lo = fmax(lo, hi);
     }
     return total;
