@@ -1,7 +1,18 @@
 """Table axes: names, units and exact sample positions (MODEL.md §1.2, §9).
 
-Angle axes sample cell centres of (−π/2, π/2), so that no sample lies on the horizon
-(φ = ±90°) or at a pole; the height axis H samples nodes of [0, √3], both ends included.
+The samples of every axis are stored explicitly in the table, so any strictly increasing set is
+a valid axis; loaders locate a lookup with a binary search. The ways fibertab places them:
+
+* ``cell_centres``: −π/2 + (i + ½)·π/n, equal cells of (−π/2, π/2) (the uniform scheme);
+* ``inset_nodes``: n equally spaced points from −(π/2 − m) to π/2 − m; the θ axes of the adapted
+  scheme, with a small inset m so that clamping beyond the outermost samples costs nothing;
+* ``chebyshev``: −(π/2)·cos((2i + 1)π / 2n), the Chebyshev points of the first kind scaled to
+  (−π/2, π/2); the φ axes of the adapted scheme. They crowd towards the horizon like
+  1/√(π/2 − |φ|), which is what visibility needs: at grazing φ the models vary like the square
+  root of the distance to the horizon (the visible part of a fibre's top shrinks like √δ), so
+  uniform samples, which stop half a cell short of ±90° and clamp there, err by several per cent
+  of the peak in a band along the horizon;
+* ``nodes``: n equally spaced points of [0, √3], both ends included (the height axis H).
 """
 
 from __future__ import annotations
@@ -35,6 +46,13 @@ DESCRIPTIONS = {
 
 MIN_SAMPLES = 2
 MAX_SAMPLES = 4096
+
+#: how the samples of an axis are placed (the ``sampling`` field of the file); any other name is
+#: allowed in files, as the samples themselves are stored
+SAMPLINGS = ("cell_centres", "inset_nodes", "chebyshev", "nodes")
+#: the inset m of ``inset_nodes`` θ axes of intensity tables, in radians: clamping in the last
+#: m before a pole moves the diffuse by at most m·|∂I/∂θ| ≤ m
+THETA_INSET = 1e-3
 
 
 @dataclass(frozen=True)
@@ -84,15 +102,46 @@ def _count(name: str, n: int) -> int:
     return n
 
 
+def _angle(name: str, samples: NDArray[np.float64], sampling: str, folded: bool) -> Axis:
+    domain = (-0.5 * math.pi, 0.5 * math.pi)
+    if folded:
+        n = samples.size
+        if n % 2:
+            raise ParameterError(f"a folded axis needs an even resolution; {name} has {n}")
+        return Axis(name, samples[n // 2:], sampling, domain, True)
+    return Axis(name, samples, sampling, domain)
+
+
+def _symmetrise(samples: NDArray[np.float64]) -> NDArray[np.float64]:
+    # exact mirror images about 0, so that the exporter's and loaders' symmetry tests hold bit for bit
+    return 0.5 * (samples - samples[::-1])
+
+
 def angle_axis(name: str, n: int, folded: bool = False) -> Axis:
     """n cell centres −π/2 + (i + ½)π/n; folded keeps the positive half (n must be even)."""
     n = _count(name, n)
     samples = -0.5 * math.pi + (np.arange(n) + 0.5) * (math.pi / n)
-    if folded:
-        if n % 2:
-            raise ParameterError(f"a folded axis needs an even resolution; {name} has {n}")
-        return Axis(name, samples[n // 2:], "cell_centres", (-0.5 * math.pi, 0.5 * math.pi), True)
-    return Axis(name, samples, "cell_centres", (-0.5 * math.pi, 0.5 * math.pi))
+    return _angle(name, _symmetrise(samples), "cell_centres", folded)
+
+
+def inset_axis(name: str, n: int, inset: float = THETA_INSET, folded: bool = False) -> Axis:
+    """n equally spaced samples from −(π/2 − inset) to π/2 − inset."""
+    n = _count(name, n)
+    if not 0.0 < inset < 0.5 * math.pi:
+        raise ParameterError(f"the inset of axis {name} must lie in (0, π/2); got {inset}")
+    edge = 0.5 * math.pi - inset
+    return _angle(name, _symmetrise(np.linspace(-edge, edge, n)), "inset_nodes", folded)
+
+
+def chebyshev_axis(name: str, n: int, folded: bool = False) -> Axis:
+    """n Chebyshev points of the first kind on (−π/2, π/2): −(π/2)·cos((2i + 1)π / 2n).
+
+    Dense towards ±π/2 (the outermost lies (π/2)(1 − cos(π/2n)) ≈ π³/16n² from the horizon),
+    spaced π²/2n near 0: π/2 times the uniform spacing.
+    """
+    n = _count(name, n)
+    samples = -0.5 * math.pi * np.cos((2.0 * np.arange(n) + 1.0) * math.pi / (2.0 * n))
+    return _angle(name, _symmetrise(samples), "chebyshev", folded)
 
 
 def height_axis(n: int) -> Axis:

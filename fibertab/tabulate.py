@@ -9,7 +9,8 @@ from typing import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fibertab.axes import ANGLE_AXES, HEIGHT_AXIS, STORAGE_ORDER, Axis, angle_axis, height_axis
+from fibertab.axes import (ANGLE_AXES, HEIGHT_AXIS, STORAGE_ORDER, THETA_INSET, Axis, angle_axis,
+                           chebyshev_axis, height_axis, inset_axis)
 from fibertab.errors import KernelError, ParameterError
 from fibertab.models import get_model
 from fibertab.models.base import Model, Params, check_height
@@ -18,8 +19,19 @@ from fibertab.opencl import QuadratureRule, Runtime, get_runtime
 QUANTITIES = ("intensity", "brdf")
 PRECISIONS = {"float": np.float32, "half": np.float16}
 
-DEFAULT_ANGLE_RESOLUTION = 32
-DEFAULT_HEIGHTS = 9
+#: the default axes (the adapted sampling): with the default hast2006 export these keep the
+#: interpolation's RMS error, over uniform random points of the whole domain, at ≈ 0.18% of the
+#: peak for the diffuse and ≈ 0.8% for the specular (`fibertab validate`); 35.6 M cells
+DEFAULT_THETA_L = 24
+DEFAULT_PHI_L = 56
+DEFAULT_THETA_V = 18
+DEFAULT_PHI_E = 64
+DEFAULT_HEIGHTS = 23
+#: "adapted": θ axes equally spaced up to 0.001 rad short of the poles (cell centres for BRDF
+#: tables, whose values grow like 1/cos θ_L there), φ axes at Chebyshev points, dense towards
+#: the horizon; "uniform": every angle axis at cell centres. H is sampled at equal nodes either way
+SAMPLINGS = ("adapted", "uniform")
+DEFAULT_SAMPLING = "adapted"
 #: cells per kernel launch: bounds the device and staging memory of an export
 DEFAULT_CHUNK = 1 << 20
 
@@ -104,25 +116,40 @@ class TableSpec:
 
 def make_spec(
     model: str = "hast2006", params: Params | dict | None = None, *,
-    theta_l: int = DEFAULT_ANGLE_RESOLUTION, phi_l: int = DEFAULT_ANGLE_RESOLUTION,
-    theta_v: int = DEFAULT_ANGLE_RESOLUTION, phi_e: int = DEFAULT_ANGLE_RESOLUTION,
-    heights: int = DEFAULT_HEIGHTS, height: float | None = None,
+    theta_l: int | None = None, phi_l: int | None = None,
+    theta_v: int | None = None, phi_e: int | None = None,
+    heights: int | None = None, height: float | None = None,
     quantity: str = "intensity", precision: str = "float", fold: bool = False,
+    sampling: str = DEFAULT_SAMPLING,
 ) -> TableSpec:
-    """A :class:`TableSpec` with uniform axes: cell-centred angles and H nodes on [0, √3].
+    """A :class:`TableSpec`; resolutions left out take the ``DEFAULT_*`` values.
 
-    ``height`` fixes H (a 4-D table); ``fold`` stores only θ_L ≥ 0 and φ_L ≥ 0 (MODEL.md §8.1),
-    which needs even θ_L and φ_L resolutions.
+    ``sampling`` places the angle samples (see :data:`SAMPLINGS` and :mod:`fibertab.axes`); H
+    gets ``heights`` equal nodes of [0, √3]. ``height`` fixes H (a 4-D table); ``fold`` stores
+    only θ_L ≥ 0 and φ_L ≥ 0 (MODEL.md §8.1), which needs even θ_L and φ_L resolutions.
     """
     m = get_model(model)
     if params is None:
         params = m.params_type()
     elif isinstance(params, dict):
         params = m.params_type.from_mapping(params, model)
-    axes = [angle_axis("theta_l", theta_l, folded=fold), angle_axis("phi_l", phi_l, folded=fold),
-            angle_axis("theta_v", theta_v), angle_axis("phi_e", phi_e)]
+    if sampling not in SAMPLINGS:
+        raise ParameterError(f"unknown sampling {sampling!r}; choose one of: {', '.join(SAMPLINGS)}")
+    n_tl = DEFAULT_THETA_L if theta_l is None else theta_l
+    n_pl = DEFAULT_PHI_L if phi_l is None else phi_l
+    n_tv = DEFAULT_THETA_V if theta_v is None else theta_v
+    n_pe = DEFAULT_PHI_E if phi_e is None else phi_e
+
+    def theta(name: str, n: int, folded: bool = False) -> Axis:
+        if sampling == "uniform" or quantity == "brdf":
+            return angle_axis(name, n, folded)
+        return inset_axis(name, n, THETA_INSET, folded)
+
+    phi = angle_axis if sampling == "uniform" else chebyshev_axis
+    axes = [theta("theta_l", n_tl, folded=fold), phi("phi_l", n_pl, folded=fold),
+            theta("theta_v", n_tv), phi("phi_e", n_pe)]
     if m.has_height and height is None:
-        axes.append(height_axis(heights))
+        axes.append(height_axis(DEFAULT_HEIGHTS if heights is None else heights))
     return TableSpec(model, params, tuple(axes), quantity, precision, height)
 
 

@@ -79,7 +79,7 @@ def test_info_explains_the_table(run, tmp_path):
     run("export", "-o", out, *SMALL)
     r = run("info", out, "--stats")
     assert r.exit_code == 0
-    for needle in ("hast2006", "exponent=20.0", "intensity", "theta_l", "phi_e", "cell centres", "nodes",
+    for needle in ("hast2006", "exponent=20.0", "intensity", "theta_l", "phi_e", "inset nodes", "chebyshev", "nodes",
                    "6 x 6 x 6 x 6 x 3 = 3888 cells", "rows H, theta_l, theta_v", "diffuse     min"):
         assert needle in r.output, needle
 

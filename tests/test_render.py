@@ -188,8 +188,10 @@ def test_brdf_tables_shade_like_intensity_tables(runtime):
     # a BRDF table stores f = I / (N·L): the shader multiplies N·L back (exact at the table's nodes)
     from fibertab.tabulate import make_spec, tabulate
 
+    # uniform sampling: the adapted θ axes of intensity and BRDF tables differ (fibertab.tabulate.make_spec)
     shaders = {q: rd.TableShader(from_tabulated(tabulate(make_spec("poulin1990", theta_l=6, phi_l=6, theta_v=6,
-                                                                   phi_e=6, quantity=q), runtime)))
+                                                                   phi_e=6, quantity=q, sampling="uniform"),
+                                                         runtime)))
                for q in ("intensity", "brdf")}
     ax = shaders["brdf"].table.axes
     grids = np.meshgrid(*(a.samples for a in ax), indexing="ij")

@@ -77,14 +77,14 @@ class _Terminated(BaseException):
 @click.option("--spec-cos/--no-spec-cos", default=None, help="Multiply the lobe by n·L (reciprocal specular).")
 @click.option("-p", "--param", "params", multiple=True, metavar="NAME=VALUE",
               help="Any model parameter, e.g. -p d=4 -p h=0.5 for poulin1990 (see `fibertab models`).")
-@click.option("-r", "--resolution", type=int, default=32, show_default=True,
-              help="Samples on every angle axis (θ_L, φ_L, θ_V, φ_E).")
+@click.option("-r", "--resolution", type=int,
+              help="Samples on every angle axis (θ_L, φ_L, θ_V, φ_E)  [default: 24, 56, 18, 64].")
 @click.option("--theta-l", type=int, help="Samples of θ_L (overrides --resolution).")
 @click.option("--phi-l", type=int, help="Samples of φ_L (overrides --resolution).")
 @click.option("--theta-v", type=int, help="Samples of θ_V (overrides --resolution).")
 @click.option("--phi-e", type=int, help="Samples of φ_E (overrides --resolution).")
-@click.option("--heights", type=int, default=9, show_default=True,
-              help="Samples of H on [0, √3], both ends included (hast2006).")
+@click.option("--heights", type=int,
+              help="Samples of H on [0, √3], both ends included (hast2006)  [default: 23].")
 @click.option("-H", "--height", type=float, help="Fix H in [0, √3]: a 4-D table (hast2006).")
 @click.option("--quantity", type=click.Choice(["intensity", "brdf"]), default="intensity", show_default=True,
               help="intensity: I = f·cos θ_i (in [0, 1]); brdf: f = I / (N·L).")
@@ -98,12 +98,13 @@ class _Terminated(BaseException):
 @click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 def export(model: str, output: Path, exponent: float | None, lobe: str | None, spec_cos: bool | None,
-           params: tuple[str, ...], resolution: int, theta_l: int | None, phi_l: int | None,
-           theta_v: int | None, phi_e: int | None, heights: int, height: float | None, quantity: str,
+           params: tuple[str, ...], resolution: int | None, theta_l: int | None, phi_l: int | None,
+           theta_v: int | None, phi_e: int | None, heights: int | None, height: float | None, quantity: str,
            precision: str, fold: bool, device: str | None, chunk: int, force: bool, quiet: bool) -> None:
     """Tabulate MODEL (default hast2006) into the EXR table OUTPUT.
 
-    The table samples θ_L, φ_L, θ_V, φ_E (cell centres of (−90°, 90°)) and, for hast2006, the
+    The table samples θ_L, θ_V (equally spaced) and φ_L, φ_E (Chebyshev points, dense towards
+    the horizon) in (−90°, 90°) and, for hast2006, the
     height H (nodes of [0, √3]); its header describes it completely (see `fibertab info`).
     The written path is printed on stdout.
     """
