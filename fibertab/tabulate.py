@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fibertab.axes import (ANGLE_AXES, HEIGHT_AXIS, STORAGE_ORDER, THETA_INSET, Axis, angle_axis,
+from fibertab.axes import (ANGLE_AXES, HEIGHT_AXIS, THETA_INSET, Axis, angle_axis,
                            chebyshev_axis, height_axis, inset_axis)
 from fibertab.errors import KernelError, ParameterError
 from fibertab.models import get_model
@@ -162,11 +162,11 @@ class Tabulated:
     device: str
 
 
-def _kernel_defines(spec: TableSpec) -> dict[str, object]:
-    model = spec.model_obj
-    defines: dict[str, object] = dict(model.kernel_options(spec.params))
-    defines["FT_BRDF"] = int(spec.quantity == "brdf")
-    defines.update(QuadratureRule.for_exponent(model.kernel_args(spec.params)[0]).options())
+def kernel_defines(model: Model, params: Params, quantity: str) -> dict[str, object]:
+    """The ``-D`` build options of a model's program for these parameters and quantity."""
+    defines: dict[str, object] = dict(model.kernel_options(params))
+    defines["FT_BRDF"] = int(quantity == "brdf")
+    defines.update(QuadratureRule.for_exponent(model.kernel_args(params)[0]).options())
     return defines
 
 
@@ -203,7 +203,7 @@ def _launch_chunks(spec: TableSpec, rt: Runtime, chunk: int):
     import pyopencl as cl
 
     model = spec.model_obj
-    prg = rt.program(model.name, _kernel_defines(spec))
+    prg = rt.program(model.name, kernel_defines(model, spec.params, spec.quantity))
     n, p0, p1 = model.kernel_args(spec.params)
     nh, ntl, ntv, npl, npe = spec.storage_shape
     total = spec.cells
@@ -321,11 +321,9 @@ def evaluate_cl(
     m = get_model(model)
     params = m.params_type() if params is None else params
     rt = runtime if runtime is not None else get_runtime()
-    spec_like = TableSpec.__new__(TableSpec)  # only the fields _kernel_defines reads
-    object.__setattr__(spec_like, "model", model)
-    object.__setattr__(spec_like, "params", params)
-    object.__setattr__(spec_like, "quantity", quantity)
-    prg = rt.program(m.name, _kernel_defines(spec_like))
+    if quantity not in QUANTITIES:
+        raise ParameterError(f"unknown quantity {quantity!r}; choose one of: {', '.join(QUANTITIES)}")
+    prg = rt.program(m.name, kernel_defines(m, params, quantity))
     arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float32) for x in (theta_l, phi_l, theta_v, phi_e, H)))
     shape = arrays[0].shape
     count = int(np.prod(shape))
@@ -345,6 +343,3 @@ def evaluate_cl(
         b.release()
     return res[0].reshape(shape), res[1].reshape(shape)
 
-
-def storage_index_order() -> Sequence[str]:
-    return STORAGE_ORDER
