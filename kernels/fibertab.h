@@ -156,8 +156,11 @@ inline void ft_occlude(ft_f c0x, ft_f c0y, ft_f c1x, ft_f c1y, ft_f s, ft_f c,
     ft_i active = fabs(d_perp) < 2.0f && d_par > 0.0f;
     ft_i left = d_perp >= 0.0f;
     ft_f c_par = acos(clamp(d_par, -1.0f, 1.0f));
-    /* Δ⊥ ≥ 0: occluded ψ ∈ (−π/2, min(asin(1 − Δ⊥), −acos Δ∥)); Δ⊥ < 0: the mirror image */
-    ft_f t = asin(clamp(select(-1.0f - d_perp, 1.0f - d_perp, left), -1.0f, 1.0f));
+    /* Δ⊥ ≥ 0: occluded ψ ∈ (−π/2, min(asin(1 − Δ⊥), −acos Δ∥)); Δ⊥ < 0: the mirror image.
+     * asin(±(1 − |Δ⊥|)) = ±(π/2 − 2 asin √(|Δ⊥|/2)): no rounding of 1 − |Δ⊥| near ±1, where
+     * asin is steep (a grazing ray over a neighbour's top has |Δ⊥| ≈ 2 cos φ_w ≈ 0). */
+    ft_f t_abs = FT_HALF_PI - 2.0f * asin(sqrt(clamp(0.5f * fabs(d_perp), 0.0f, 1.0f)));
+    ft_f t = select(-t_abs, t_abs, left);
     ft_i near = d_par < 1.0f;
     ft_f e = select(t, fmin(t, -c_par), near);
     ft_f st = select(t, fmax(t, c_par), near);

@@ -9,9 +9,13 @@
 #ifndef FT_ENTRY_H
 #define FT_ENTRY_H
 
-/* intensity → stored quantity: f = I / (N·L) with N·L = cos θ_L cos φ_L (§7) */
+/* intensity → stored quantity: f = I / (N·L) with N·L = cos θ_L cos φ_L (§7).
+ * The intensities are bounded by [0, 1] exactly (a normalised average of n·L ≤ ρ_L ≤ 1 and
+ * of S ≤ 1); float32 rounding near grazing views can step a few 1e-6 past that, so clamp. */
 inline void ft_quantity(ft_f theta_l, ft_f phi_l, ft_f *i_d, ft_f *i_s)
 {
+    *i_d = clamp(*i_d, 0.0f, 1.0f);
+    *i_s = clamp(*i_s, 0.0f, 1.0f);
 #if FT_BRDF
     ft_f inv = 1.0f / (cos(theta_l) * cos(phi_l));
     *i_d *= inv;

@@ -91,12 +91,12 @@ def ft_visible_arc(arc: Arc, phi_w: Array) -> tuple[Array, Array]:
         near = d_par < 1.0
         c_par = np.arccos(np.clip(d_par, -1.0, 1.0))
         left = d_perp >= 0.0
+        # asin(±(1 − |Δ⊥|)) = ±(π/2 − 2 asin √(|Δ⊥|/2)), accurate where asin is steep
+        t_abs = HALF_PI - 2.0 * np.arcsin(np.sqrt(np.clip(0.5 * np.abs(d_perp), 0.0, 1.0)))
         # Δ⊥ ≥ 0: occluded ψ ∈ (−π/2, min(asin(1 − Δ⊥), −acos Δ∥))
-        e = np.arcsin(np.clip(1.0 - d_perp, -1.0, 1.0))
-        e = np.where(near, np.minimum(e, -c_par), e)
+        e = np.where(near, np.minimum(t_abs, -c_par), t_abs)
         # Δ⊥ < 0: occluded ψ ∈ (max(asin(−1 − Δ⊥), acos Δ∥), π/2)
-        st = np.arcsin(np.clip(-1.0 - d_perp, -1.0, 1.0))
-        st = np.where(near, np.maximum(st, c_par), st)
+        st = np.where(near, np.maximum(-t_abs, c_par), -t_abs)
         l_cut = np.where(active & left, np.maximum(l_cut, e), l_cut)
         r_cut = np.where(active & ~left, np.minimum(r_cut, st), r_cut)
     a = np.maximum(arc.lo, phi_w + l_cut)
