@@ -181,7 +181,10 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise CorruptFileError(
             f"'{path}': the image is {width} x {height} pixels but its axes describe "
             f"{doc['layout']['width']} x {doc['layout']['height']}")
-    names = sorted(c.name for c in header["channels"])
+    try:
+        names = sorted(c.name for c in header["channels"])
+    except UnicodeDecodeError:  # a damaged channel list
+        raise CorruptFileError(f"'{path}': its channel names are not readable text") from None
     if names != ["diffuse", "specular"]:
         raise CorruptFileError(f"'{path}': the channels are {names}, not diffuse and specular")
     return doc
