@@ -48,6 +48,8 @@ class TableFile:
 def _openexr() -> Any:
     import OpenEXR
 
+    if OpenEXR.global_thread_count() == 0:  # (de)compress scanline blocks on every core
+        OpenEXR.set_global_thread_count(os.cpu_count() or 1)
     return OpenEXR
 
 
