@@ -296,6 +296,8 @@ def devices() -> None:
 # Add one line per module here: cli.add_command(module.command).
 from fibertab_cli import render_cmd  # noqa: E402
 cli.add_command(render_cmd.command)
+from fibertab_cli import validate_cmd  # noqa: E402
+cli.add_command(validate_cmd.command)
 from fibertab_cli import plot_cmd  # noqa: E402
 cli.add_command(plot_cmd.command)
 

@@ -1,0 +1,50 @@
+"""``fibertab validate FILE``: how well a table reproduces the model it names."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from fibertab.errors import FibertabError, ParameterError
+
+CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+
+
+@click.command("validate", context_settings=CONTEXT)
+@click.argument("file", type=click.Path(path_type=Path))
+@click.option("-n", "--points", type=click.IntRange(1, 10**8), default=20000, show_default=True,
+              help="Random points between the samples (uniform over the axes' domains).")
+@click.option("--samples", type=click.IntRange(0, 10**8), default=2000, show_default=True,
+              help="Random cells of the grid checked against the model (its corners are always checked).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random points.")
+@click.option("--tolerance", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=2e-3,
+              show_default=True, help="Largest error at the samples, as a fraction of the channel's peak.")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+def command(file: Path, points: int, samples: int, seed: int, tolerance: float, as_json: bool) -> None:
+    """Re-evaluate the model named in FILE (the float64 reference, with the header's parameters)
+    at the table's samples and at random points between them, and report for each channel the
+    maximum and RMS error, absolute and relative to the channel's peak, with the worst inputs.
+
+    Exits with 1 when the table does not match its own header at the sample points (its pixels
+    are not the model's values there, within --tolerance).
+    """
+    from fibertab.validate import validate
+
+    try:
+        report = validate(file, points=points, samples=samples, seed=seed, tolerance=tolerance)
+    except ParameterError as exc:
+        raise click.UsageError(str(exc)) from None
+    except FibertabError as exc:
+        raise click.ClickException(str(exc)) from None
+    if as_json:
+        click.echo(json.dumps(report.to_json(), indent=2, ensure_ascii=False))
+    else:
+        for line in report.lines():
+            click.echo(line)
+    if not report.matches_header:
+        click.echo(f"Error: '{file}' does not match its own header at the sample points: "
+                   + "; ".join(report.mismatches()), err=True)
+        sys.exit(1)
