@@ -142,3 +142,25 @@ def test_kernel_at_sanity_points(runtime):
     assert float(d) == pytest.approx(0.499687, abs=2e-6) and float(s) == pytest.approx(0.197889, abs=1e-5)
     d, _ = evaluate_cl("hast2006", 0.0, 0.0, 0.0, 0.0, np.array([0.0, 1.25, SQRT3]), runtime=runtime)
     np.testing.assert_allclose(d, [0.785398, 0.842661, 0.785398], atol=2e-6)
+
+
+@pytest.mark.parametrize("width", [1, 4])
+def test_other_vector_widths(width, monkeypatch, rng):
+    """GPUs run the kernels with one cell per work item (FT_W = 1); CPUs with floatN lanes."""
+    from fibertab.opencl import Runtime
+
+    monkeypatch.setenv("FIBERTAB_VECTOR_WIDTH", str(width))
+    rt = Runtime()
+    assert rt.vector_width == width
+    pts = random_points(rng, 3001)  # not a multiple of the width: the tail lanes are masked
+    for model in MODELS:
+        compare(model, None, pts, runtime=rt)
+
+
+def test_bad_vector_width(monkeypatch):
+    from fibertab.errors import DeviceError
+    from fibertab.opencl import Runtime
+
+    monkeypatch.setenv("FIBERTAB_VECTOR_WIDTH", "3")
+    with pytest.raises(DeviceError, match="must be 1, 2, 4, 8 or 16"):
+        Runtime()
