@@ -112,3 +112,14 @@ def test_odd_resolutions_are_computed_in_full(runtime):
     assert can_mirror(make_spec("hast2006", theta_l=8, phi_l=8, theta_v=5, phi_e=7, heights=2))
     t = from_tabulated(tabulate(spec, runtime))
     np.testing.assert_allclose(t.data, t.data[::-1, :, ::-1], rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("mirror", [True, False])
+def test_chunk_size_does_not_change_the_table(runtime, mirror):
+    spec = make_spec("hast2006", theta_l=6, phi_l=8, theta_v=5, phi_e=7, heights=3)
+    whole = tabulate(spec, runtime, mirror=mirror)
+    done = []
+    pieces = tabulate(spec, runtime, mirror=mirror, chunk=37, progress=done.append)
+    for c in whole.channels:
+        np.testing.assert_array_equal(whole.channels[c], pieces.channels[c])
+    assert sum(done) == spec.cells and len(done) > 1  # progress counts every table cell once
