@@ -1,0 +1,195 @@
+"""The GLSL loader in a real headless OpenGL context (moderngl, EGL): renders agree with the Python
+loader to 1e-3 of the peak."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fibertab.table import from_tabulated
+from fibertab.tabulate import make_spec, tabulate
+
+moderngl = pytest.importorskip("moderngl", reason="the gl extra (moderngl) is not installed")
+gl = pytest.importorskip("fibertab.gl")
+
+HP = 0.5 * np.pi
+SIZE = 80  # pixels a side of the sphere render
+
+VERTEX = """
+#version 330 core
+in vec2 pos;
+void main() { gl_Position = vec4(pos, 0.0, 1.0); }
+"""
+
+# An orthographic view of the unit sphere, fibres wound around the vertical axis, one distant
+# light, and the height from a procedural topology map: the geometry depends only on the pixel.
+SPHERE = """
+#version 330 core
+#include "fibertab.glsl"
+uniform vec2 size;
+uniform vec3 light;
+uniform float H_math;
+out vec2 colour;
+void main()
+{
+    vec2 p = 2.0 * gl_FragCoord.xy / size - 1.0;
+    float r2 = dot(p, p);
+    if (r2 > 0.95) { colour = vec2(-1.0); return; }
+    vec3 n = vec3(p, sqrt(1.0 - r2));
+    vec3 tangent = vec3(-n.z, 0.0, n.x);
+    float b = 0.5 + 0.5 * sin(7.0 * p.x + 3.0 * p.y);
+    colour = ft_lookup_world(light, vec3(0.0, 0.0, 1.0), tangent, n, ft_effective_height(H_math, b));
+}
+"""
+
+# One lookup per pixel at angles read from a float texture.
+ANGLES = """
+#version 330 core
+#include "fibertab.glsl"
+uniform sampler2D queries_a;   // (theta_l, phi_l, theta_v, phi_e)
+uniform sampler2D queries_h;   // H
+out vec2 colour;
+void main()
+{
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    vec4 q = texelFetch(queries_a, px, 0);
+    colour = ft_lookup_angles(q.x, q.y, q.z, q.w, texelFetch(queries_h, px, 0).r);
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    try:
+        c = moderngl.create_standalone_context(backend="egl")
+    except Exception as exc:  # no EGL driver on this machine
+        pytest.skip(f"no headless OpenGL context (EGL): {exc}")
+    yield c
+    c.release()
+
+
+@pytest.fixture(scope="module")
+def table(small_tab):
+    return from_tabulated(small_tab)
+
+
+def _render(ctx, shader, gpu, size, uniforms=None, textures=(), expand=True):
+    prog = ctx.program(vertex_shader=VERTEX, fragment_shader=gl.expand_includes(shader) if expand else shader)
+    quad = ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], dtype="f4").tobytes())
+    vao = ctx.vertex_array(prog, [(quad, "2f", "pos")])
+    target = ctx.texture(size, 2, dtype="f4")
+    fbo = ctx.framebuffer(color_attachments=[target])
+    fbo.use()
+    gpu.bind(prog)
+    for unit, (name, tex) in enumerate(textures, start=2):
+        tex.use(location=unit)
+        prog[name].value = unit
+    for k, v in (uniforms or {}).items():
+        prog[k].value = v
+    vao.render(moderngl.TRIANGLE_STRIP)
+    out = np.frombuffer(fbo.read(components=2, dtype="f4"), dtype=np.float32).reshape(size[1], size[0], 2)
+    for o in (vao, quad, fbo, target, prog):
+        o.release()
+    return out.astype(np.float64)
+
+
+def _sphere_reference(table, light, H_math):
+    c = (np.arange(SIZE) + 0.5) / SIZE * 2.0 - 1.0
+    x, y = np.meshgrid(c, c)  # row = gl_FragCoord.y (fbo.read returns the bottom row first)
+    r2 = x * x + y * y
+    inside = r2 <= 0.95
+    n = np.stack([x, y, np.sqrt(np.clip(1.0 - r2, 0.0, None))], axis=-1)
+    tangent = np.stack([-n[..., 2], np.zeros_like(x), n[..., 0]], axis=-1)
+    b = 0.5 + 0.5 * np.sin(7.0 * x + 3.0 * y)
+    view = np.broadcast_to([0.0, 0.0, 1.0], n.shape)
+    want = table.eval_world(np.broadcast_to(light, n.shape), view, np.where(inside[..., None], tangent, 1.0),
+                            np.where(inside[..., None], n, [0.0, 0.0, 1.0]), H_math, topology=b)
+    return want, inside
+
+
+LIGHT = np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62])
+
+
+def test_limits_are_queried(ctx):
+    lim = gl.limits(ctx)
+    assert lim["max_texture_size"] >= 1024 and lim["max_array_texture_layers"] >= 256
+
+
+def test_sphere_render_matches_the_python_loader(ctx, table):
+    gpu = gl.upload(ctx, table)
+    assert gpu.layout.layers == 1 and gpu.layout.width * gpu.layout.rows >= table.data.size // 2
+    got = _render(ctx, SPHERE, gpu, (SIZE, SIZE), {"size": (SIZE, SIZE), "light": tuple(LIGHT), "H_math": 0.9})
+    gpu.release()
+    want, inside = _sphere_reference(table, LIGHT, 0.9)
+    assert (got[~inside] == -1.0).all()
+    peak = table.peaks
+    err = np.abs(got[inside] - want[inside]) / peak
+    assert err.max() <= 1e-3, f"max error {err.max(axis=0)} of the peak"
+    # the picture holds a lit sphere with a highlight, and a shadowed side where L·N ≤ 0
+    lit = want[inside][:, 0] > 0.2 * peak[0]
+    assert lit.mean() > 0.3 and (want[inside][:, 1] > 0.1 * peak[1]).sum() > 20
+    assert (got[inside][:, 0] == 0).sum() > 50
+
+
+def test_layout_across_rows_and_layers(ctx, table):
+    """A narrow texture of few rows per layer spreads the cells over many layers: same picture."""
+    whole = gl.upload(ctx, table)
+    split = gl.upload(ctx, table, width=97, rows=31)
+    assert split.layout.layers > 10 and split.layout.width == 97
+    uniforms = {"size": (SIZE, SIZE), "light": tuple(LIGHT), "H_math": 1.3}
+    a = _render(ctx, SPHERE, whole, (SIZE, SIZE), uniforms)
+    b = _render(ctx, SPHERE, split, (SIZE, SIZE), uniforms)
+    np.testing.assert_array_equal(a, b)
+    whole.release()
+    split.release()
+
+
+@pytest.mark.parametrize("kind", ["5-D", "4-D"])
+def test_random_angles_match_the_python_loader(ctx, table, runtime, rng, kind):
+    if kind == "4-D":  # a fixed-height table with uneven axes
+        table = from_tabulated(tabulate(make_spec("hast2006", theta_l=5, phi_l=9, theta_v=7, phi_e=6, height=0.4),
+                                        runtime))
+    w, h = 64, 40
+    q = rng.uniform(-HP, HP, (h, w, 4))
+    q[:3] = rng.choice([-HP, HP], (3, w, 4))  # the horizon and the poles: clamped
+    H = rng.uniform(-0.2, 1.9, (h, w))  # beyond [0, √3] too: clamped
+    qa = ctx.texture((w, h), 4, q.astype("f4").tobytes(), dtype="f4")
+    qh = ctx.texture((w, h), 1, H.astype("f4").tobytes(), dtype="f4")
+    gpu = gl.upload(ctx, table)
+    got = _render(ctx, ANGLES, gpu, (w, h), textures=[("queries_a", qa), ("queries_h", qh)])
+    qf = q.astype(np.float32).astype(np.float64)  # the shader sees float32 inputs
+    want = table.eval_angles(*np.moveaxis(qf, -1, 0), H.astype(np.float32) if table.has_height else None)
+    assert np.abs(got - want).max() <= 1e-3 * table.peaks.max()
+    for o in (qa, qh):
+        o.release()
+    gpu.release()
+
+
+def test_include_ships_and_expands():
+    src = gl.glsl_source()
+    assert "vec2 ft_lookup_world(" in src and "uniform sampler2DArray ft_data;" in src
+    assert gl.glsl_path().is_file() and gl.glsl_path().name == "fibertab.glsl"
+    out = gl.expand_includes('#version 330 core\n  #include "fibertab.glsl"\nvoid main() {}\n')
+    assert out.startswith("#version 330 core\n") and "ft_locate" in out and "#include" not in out.split("\n")[1]
+    with pytest.raises(ValueError, match="no line"):
+        gl.expand_includes("#version 330 core\nvoid main() {}\n")
+
+
+def test_moderngl_include_directive(ctx, table):
+    # moderngl's own #include finds the file once registered: the same picture as expanded
+    gl.register_include(ctx)
+    gpu = gl.upload(ctx, table)
+    uniforms = {"size": (SIZE, SIZE), "light": tuple(LIGHT), "H_math": 0.5}
+    prog = ctx.program(vertex_shader=VERTEX, fragment_shader=SPHERE)
+    assert "ft_data" in prog
+    prog.release()
+    np.testing.assert_array_equal(_render(ctx, SPHERE, gpu, (SIZE, SIZE), uniforms),
+                                  _render(ctx, SPHERE, gpu, (SIZE, SIZE), uniforms, expand=False))
+    gpu.release()
+
+
+def test_too_large_tables_are_refused():
+    with pytest.raises(gl.GLError, match="GL_MAX_ARRAY_TEXTURE_LAYERS"):
+        gl.Layout.plan(10**9, max_size=4096, max_layers=16)
+    lay = gl.Layout.plan(35_610_624, max_size=16384, max_layers=2048)
+    assert (lay.width, lay.rows, lay.layers) == (8192, 4347, 1)
