@@ -14,6 +14,7 @@ broadcastable shapes go in, ``[..., 2]`` (diffuse, specular) comes out.
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
 from dataclasses import dataclass
@@ -159,6 +160,7 @@ class Table:
 
     def __post_init__(self) -> None:
         self._pairs: NDArray | None = None
+        self._scalar: tuple[Any, ...] | None = None
 
     def __repr__(self) -> str:
         shape = "x".join(str(a.count) for a in self.axes)
@@ -227,10 +229,11 @@ class Table:
         texels b ∈ [0, 1]) it is the mathematical height, and the lookup uses
         H_eff = clamp(H + 0.5·b − 0.25, 0, √3) (MODEL.md §6.1).
         """
-        coords = [np.asarray(c, dtype=np.float64) for c in (theta_l, phi_l, theta_v, phi_e)]
         h = self._heights(H, topology)
-        if h is not None:
-            coords.append(h)
+        args = (theta_l, phi_l, theta_v, phi_e) + (() if h is None else (h,))
+        if all(isinstance(c, (float, int)) or np.ndim(c) == 0 for c in args):
+            return np.array(self.lookup(*(float(c) for c in args)))
+        coords = [np.asarray(c, dtype=np.float64) for c in args]
         if self._pairs is None:
             self._pairs = _as_pairs(self.data)
         shape = np.broadcast_shapes(*(c.shape for c in coords))
@@ -244,6 +247,31 @@ class Table:
             out[s:s + LOOKUP_BLOCK, 0] = block.real
             out[s:s + LOOKUP_BLOCK, 1] = block.imag
         return out.reshape(shape + (2,))
+
+    def lookup(self, *x: float) -> tuple[float, float]:
+        """(diffuse, specular) at one point given as floats (θ_L, φ_L, θ_V, φ_E[, H]): the same
+        interpolation as :meth:`eval_angles`, in plain Python, for callers that shade one
+        point at a time (about 10× less overhead than a NumPy call)."""
+        if self._scalar is None:
+            dims = self.data.shape[:-1]
+            strides = [int(v) for v in np.cumprod((1,) + dims[:0:-1])[::-1]]
+            flat = memoryview(np.ascontiguousarray(self.data, dtype=np.float32).reshape(-1))
+            self._scalar = ([a.samples.tolist() for a in self.axes], strides, flat)
+        lists, strides, flat = self._scalar
+        if len(x) != len(lists):
+            raise ParameterError(f"this table has {len(lists)} axes; got {len(x)} coordinates")
+        corners = [(0, 1.0)]
+        for s, v, stride in zip(lists, x, strides):
+            v = min(max(v, s[0]), s[-1])
+            i = min(max(bisect.bisect_right(s, v) - 1, 0), len(s) - 2)
+            t = (v - s[i]) / (s[i + 1] - s[i])
+            corners = [(o + i * stride, w * (1.0 - t)) for o, w in corners] + \
+                      [(o + (i + 1) * stride, w * t) for o, w in corners]
+        d = sp = 0.0
+        for o, w in corners:
+            d += w * flat[2 * o]
+            sp += w * flat[2 * o + 1]
+        return d, sp
 
     def eval(self, light: Any, view: Any, H: ArrayLike | None = None, *,
              topology: ArrayLike | None = None) -> NDArray[np.float64]:

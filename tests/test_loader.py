@@ -79,6 +79,10 @@ def test_interpolation_matches_an_independent_implementation(table, rng):
     got = table.eval_angles(*pts.T)
     want = np.array([_brute_force(table, p) for p in pts])
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
+    # one point at a time (plain Python) and as arrays: the same numbers
+    one = np.array([table.lookup(*map(float, p)) for p in pts])
+    np.testing.assert_allclose(one, got, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(table.eval_angles(*map(float, pts[7])), one[7])
 
 
 def test_multilinear_functions_are_interpolated_exactly(table, rng):
