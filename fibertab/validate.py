@@ -35,7 +35,10 @@ from fibertab.table import CHANNELS, Table, load
 #: the table fails when a sample differs from the model by more than this fraction of the
 #: channel's peak: float32 kernels err by ≤ 3e-4 there (MODEL.md tangencies, grazing views),
 #: half-precision pixels round by ≤ 4.9e-4 of the value
-DEFAULT_TOLERANCE = 2e-3
+#: largest error at the samples, as a fraction of the channel's peak, by pixel type: float32
+#: tables hold the model to ~1e-5 (MODEL.md asks 1e-4); half rounds values by up to 5e-4
+DEFAULT_TOLERANCE = 1e-4
+HALF_TOLERANCE = 2e-3
 DEFAULT_POINTS = 20000
 DEFAULT_SAMPLES = 2000
 #: reference evaluations per call (bounds the temporaries)
@@ -181,13 +184,19 @@ def sample_cells(table: Table, count: int, rng: np.random.Generator) -> NDArray[
 
 
 def validate(source: Table | str | os.PathLike[str], *, points: int = DEFAULT_POINTS,
-             samples: int = DEFAULT_SAMPLES, seed: int = 0, tolerance: float = DEFAULT_TOLERANCE) -> Validation:
-    """Compare a table (or the table file at a path) with its model; see the module's description."""
+             samples: int = DEFAULT_SAMPLES, seed: int = 0, tolerance: float | None = None) -> Validation:
+    """Compare a table (or the table file at a path) with its model; see the module's description.
+
+    ``tolerance`` (a fraction of each channel's peak) defaults to DEFAULT_TOLERANCE for float32
+    tables and HALF_TOLERANCE for half-precision ones.
+    """
     if points < 1 or samples < 0:
         raise ParameterError(f"validate needs points ≥ 1 and samples ≥ 0; got {points} and {samples}")
-    if not (0.0 < tolerance < 1.0):
+    if tolerance is not None and not (0.0 < tolerance < 1.0):
         raise ParameterError(f"the tolerance is a fraction of the peak in (0, 1); got {tolerance}")
     table = source if isinstance(source, Table) else load(source)
+    if tolerance is None:
+        tolerance = HALF_TOLERANCE if table.meta.get("pixel_type") == "float16" else DEFAULT_TOLERANCE
     rng = np.random.default_rng(seed)
     peaks = table.peaks
     rep = Validation(table.path, table.model, table.parameters, table.quantity, table.shape, table.axis_names,
@@ -207,4 +216,4 @@ def validate(source: Table | str | os.PathLike[str], *, points: int = DEFAULT_PO
     return rep
 
 
-__all__ = ["validate", "Validation", "ChannelError", "DEFAULT_TOLERANCE", "DEFAULT_POINTS", "DEFAULT_SAMPLES"]
+__all__ = ["validate", "Validation", "ChannelError", "DEFAULT_TOLERANCE", "HALF_TOLERANCE", "DEFAULT_POINTS", "DEFAULT_SAMPLES"]

@@ -130,3 +130,17 @@ def test_default_export_meets_the_accuracy_targets(runtime):
     diffuse, specular = rep.between
     assert diffuse.rms_rel <= 0.002, diffuse
     assert specular.rms_rel <= 0.01, specular
+
+
+def test_default_tolerance_follows_the_pixel_type(runtime):
+    """float32 tables must hold their model to 1e-4 of the peak at the samples; half to 2e-3."""
+    from fibertab.validate import DEFAULT_TOLERANCE, HALF_TOLERANCE
+
+    spec = make_spec("hast2006", theta_l=6, phi_l=6, theta_v=6, phi_e=6, heights=3)
+    table = from_tabulated(tabulate(spec, runtime))
+    assert validate(table, points=100, samples=0).tolerance == DEFAULT_TOLERANCE
+    table.data[0, 0, 0, 0, 0, 1] += 5e-4 * table.data[..., 1].max()  # one corner cell off by 0.05%
+    assert not validate(table, points=100, samples=0).matches_header
+    assert validate(table, points=100, samples=0, tolerance=1e-3).matches_header
+    table.meta["pixel_type"] = "float16"
+    assert validate(table, points=100, samples=0).tolerance == HALF_TOLERANCE

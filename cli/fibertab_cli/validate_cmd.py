@@ -20,10 +20,11 @@ CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 @click.option("--samples", type=click.IntRange(0, 10**8), default=2000, show_default=True,
               help="Random cells of the grid checked against the model (its corners are always checked).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random points.")
-@click.option("--tolerance", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=2e-3,
-              show_default=True, help="Largest error at the samples, as a fraction of the channel's peak.")
+@click.option("--tolerance", type=click.FloatRange(0, 1, min_open=True, max_open=True), default=None,
+              help="Largest error at the samples, as a fraction of the channel's peak "
+                   "[default: 1e-4 for float tables, 2e-3 for half].")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-def command(file: Path, points: int, samples: int, seed: int, tolerance: float, as_json: bool) -> None:
+def command(file: Path, points: int, samples: int, seed: int, tolerance: float | None, as_json: bool) -> None:
     """Re-evaluate the model named in FILE (the float64 reference, with the header's parameters)
     at the table's samples and at random points between them, and report for each channel the
     maximum and RMS error, absolute and relative to the channel's peak, with the worst inputs.
