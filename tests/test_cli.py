@@ -73,6 +73,18 @@ def test_export_models_and_options(run, tmp_path):
     assert doc["fixed"] == {"H": 0.8}
 
 
+def test_export_sampling(run, tmp_path):
+    import math
+
+    for sampling, name in (("uniform", "cell_centres"), ("adapted", "chebyshev")):
+        out = tmp_path / f"{sampling}.exr"
+        assert run("export", "-o", out, "--sampling", sampling, *SMALL).exit_code == 0
+        doc = json.loads(run("info", "--json", out).output)
+        phi_l = doc["axes"][1]
+        assert phi_l["sampling"] == name
+        assert max(abs(v) for v in phi_l["samples"]) < math.pi / 2  # never on the horizon
+
+
 def test_info_explains_the_table(run, tmp_path):
     out = tmp_path / "t.exr"
     run("export", "-o", out, *SMALL)
@@ -96,6 +108,7 @@ def test_models_and_devices(run):
     (["export", "ward1992", "-o", "{tmp}/x.exr"], 2, "unknown model 'ward1992'; choose one of: banks1994"),
     (["export", "-o", "{tmp}/x.exr", "-p", "d=3"], 2, "unknown parameter 'd' for model 'hast2006'"),
     (["export", "-o", "{tmp}/x.exr", "--colour", "red"], 2, "No such option '--colour'"),
+    (["export", "-o", "{tmp}/x.exr", "--sampling", "random"], 2, "'random' is not one of 'adapted', 'uniform'"),
     (["export", "-o", "{tmp}/x.exr", "--height", "2"], 2, "H must lie in [0, √3]"),
     (["export", "-o", "{tmp}/x.exr", "--height", "-0.1"], 2, "H must lie in [0, √3]"),
     (["export", "-o", "{tmp}/x.exr", "-n", "-1"], 2, "exponent must be a finite number ≥ 0"),

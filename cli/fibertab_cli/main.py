@@ -86,6 +86,9 @@ class _Terminated(BaseException):
 @click.option("--heights", type=int,
               help="Samples of H on [0, √3], both ends included (hast2006)  [default: 23].")
 @click.option("-H", "--height", type=float, help="Fix H in [0, √3]: a 4-D table (hast2006).")
+@click.option("--sampling", type=click.Choice(["adapted", "uniform"]), default="adapted", show_default=True,
+              help="adapted: θ evenly to 0.001 rad of the poles, φ at Chebyshev points (dense towards the "
+                   "horizon); uniform: cell centres on every angle axis.")
 @click.option("--quantity", type=click.Choice(["intensity", "brdf"]), default="intensity", show_default=True,
               help="intensity: I = f·cos θ_i (in [0, 1]); brdf: f = I / (N·L).")
 @click.option("--precision", type=click.Choice(["float", "half"]), default="float", show_default=True,
@@ -99,7 +102,8 @@ class _Terminated(BaseException):
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 def export(model: str, output: Path, exponent: float | None, lobe: str | None, spec_cos: bool | None,
            params: tuple[str, ...], resolution: int | None, theta_l: int | None, phi_l: int | None,
-           theta_v: int | None, phi_e: int | None, heights: int | None, height: float | None, quantity: str,
+           theta_v: int | None, phi_e: int | None, heights: int | None, height: float | None, sampling: str,
+           quantity: str,
            precision: str, fold: bool, device: str | None, chunk: int, force: bool, quiet: bool) -> None:
     """Tabulate MODEL (default hast2006) into the EXR table OUTPUT.
 
@@ -129,7 +133,8 @@ def export(model: str, output: Path, exponent: float | None, lobe: str | None, s
             m.name, m.params_type.from_mapping(values, m.name),
             theta_l=theta_l or resolution, phi_l=phi_l or resolution,
             theta_v=theta_v or resolution, phi_e=phi_e or resolution,
-            heights=heights, height=height, quantity=quantity, precision=precision, fold=fold)
+            heights=heights, height=height, quantity=quantity, precision=precision, fold=fold,
+            sampling=sampling)
         exrio.check_writable(output, force)
         runtime = Runtime(device)
     except FibertabError as exc:
