@@ -6,9 +6,10 @@
 What it measures, in one run:
 
 1. The device's single-precision peak, two ways: the nominal figure
-   cores × SIMD lanes × FMA units × 2 flops × clock (cores and lanes from OpenCL, the clock from
-   /proc/cpuinfo, the FMA units per core from step 2), and a measured one: an OpenCL kernel of
-   independent float16 FMA chains.
+   cores × SIMD lanes × FMA units × 2 flops × clock (cores from OpenCL, 16 lanes of AVX-512, two
+   FMA units per core, the base clock from /proc/cpuinfo), and a measured one: an OpenCL kernel
+   of independent float16 FMA chains. The fractions of peak are taken of the measured one, which
+   the cores reach at their turbo clock.
 2. The cost of each built-in the kernels call (sincos, exp, log1p, asin, acos, sqrt, divide),
    timed the same way and expressed in FMAs: a built-in that takes as long as k FMAs counts as
    2k flops.
@@ -170,6 +171,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer sizes and exponents")
     ap.add_argument("--device", default=None)
     ap.add_argument("--sample", type=int, default=20000, help="cells the NumPy reference evaluates")
+    ap.add_argument("--fma-units", type=int, default=2,
+                    help="FMA units per core (2 on AVX-512 Xeons; one unit would need a clock above 5 GHz "
+                         "to reach the measured FMA throughput here)")
     args = ap.parse_args()
     rt = Runtime(args.device)
     rng = np.random.default_rng(1)
@@ -189,12 +193,11 @@ def main() -> None:
           f"kernel vector width {rt.vector_width}")
     nominal = peak
     if clock_ghz:
-        per_unit = rt.info.compute_units * lanes * 2 * clock_ghz
-        units = max(1, int(np.ceil(peak / per_unit - 0.05)))
-        nominal = per_unit * units
-        print(f"peak, nominal: {rt.info.compute_units} cores x {lanes} lanes x {units} FMA unit(s) x 2 flops x "
-              f"{clock_ghz:.2f} GHz = {per_unit * units:.1f} GFLOP/s (FMA units/core = measured / "
-              f"(cores x lanes x 2 x clock), rounded up)")
+        nominal = rt.info.compute_units * lanes * args.fma_units * 2 * clock_ghz
+        implied = peak / (rt.info.compute_units * lanes * args.fma_units * 2)
+        print(f"peak, nominal: {rt.info.compute_units} cores x {lanes} lanes x {args.fma_units} FMA units x 2 flops x "
+              f"{clock_ghz:.2f} GHz (the base clock in /proc/cpuinfo) = {nominal:.1f} GFLOP/s; the measured peak "
+              f"implies {implied:.2f} GHz, i.e. turbo")
     print(f"peak, measured (independent float16 FMA chains): {peak:.1f} GFLOP/s")
     print("cost of the built-ins in FMAs (float16, throughput): "
           + ", ".join(f"{k} {v:.1f}" for k, v in costs.items()))
@@ -203,7 +206,7 @@ def main() -> None:
     sizes = [(16, 5), (24, 9), (32, 9), (48, 9)] if not args.quick else [(16, 5), (32, 9)]
     exponents = [1.0, 20.0, 100.0, 1000.0] if not args.quick else [20.0]
     print("| table (angles^4 x H) | cells | exponent | OpenCL s | OpenCL M cells/s | flops/cell (arith / weighted) "
-          "| GFLOP/s | of peak (measured / nominal) | NumPy ref cells/s | ratio |")
+          "| GFLOP/s weighted (arith) | of measured peak | NumPy ref cells/s | ratio |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     ref_cache: dict[float, float] = {}
     runs = [(None, None, 20.0)] + [(r, nh, n) for r, nh in sizes
@@ -213,22 +216,22 @@ def main() -> None:
             spec = make_spec("hast2006", {"exponent": n})
         else:
             spec = make_spec("hast2006", {"exponent": n}, theta_l=r, phi_l=r, theta_v=r, phi_e=r, heights=nh)
-            tabulate(make_spec("hast2006", {"exponent": n}, theta_l=4, phi_l=4, theta_v=4, phi_e=4, heights=2), rt)
-            best = float("inf")
-            for _ in range(2):
-                t0 = time.perf_counter()
-                tabulate(spec, rt)
-                best = min(best, time.perf_counter() - t0)
-            computed = spec.cells / 4 if can_mirror(spec) else spec.cells
-            arith, weighted = flops_per_cell(n, costs)
-            gflops = computed * weighted / best / 1e9
-            if n not in ref_cache:
-                ref_cache[n] = reference_rate(spec, args.sample, rng)
-            ref = ref_cache[n]
-            rate = spec.cells / best
-            label = "default: " + "x".join(str(a.count) for a in spec.axes) if r is None else f"{r}^4 x {nh}"
-            print(f"| {label} | {spec.cells} | {n:g} | {best:.2f} | {rate / 1e6:.2f} | {arith:.0f} / {weighted:.0f} "
-                  f"| {gflops:.1f} | {gflops / peak:.0%} / {gflops / nominal:.0%} | {ref:.0f} | {rate / ref:.0f}x |")
+        tabulate(make_spec("hast2006", {"exponent": n}, theta_l=4, phi_l=4, theta_v=4, phi_e=4, heights=2), rt)
+        best = float("inf")
+        for _ in range(2):
+            t0 = time.perf_counter()
+            tabulate(spec, rt)
+            best = min(best, time.perf_counter() - t0)
+        computed = spec.cells / 4 if can_mirror(spec) else spec.cells
+        arith, weighted = flops_per_cell(n, costs)
+        gflops = computed * weighted / best / 1e9
+        if n not in ref_cache:
+            ref_cache[n] = reference_rate(spec, args.sample, rng)
+        ref = ref_cache[n]
+        rate = spec.cells / best
+        label = "default: " + "x".join(str(a.count) for a in spec.axes) if r is None else f"{r}^4 x {nh}"
+        print(f"| {label} | {spec.cells} | {n:g} | {best:.2f} | {rate / 1e6:.2f} | {arith:.0f} / {weighted:.0f} "
+              f"| {gflops:.1f} ({computed * arith / best / 1e9:.1f}) | {gflops / peak:.0%} | {ref:.0f} | {rate / ref:.0f}x |")
 
 
 if __name__ == "__main__":

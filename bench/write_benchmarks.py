@@ -26,8 +26,13 @@ single-precision peak, at several table sizes and exponents (`bench/bench_speed.
 every column: the flops are counted from the kernel source, the built-ins weighted by their
 measured cost in FMAs; "arith" counts plain arithmetic only). The export computes the quarter
 θ_L > 0, φ_L > 0 and mirrors the rest (MODEL.md §8.1): cells/s count table cells, GFLOP/s only
-the work done. Time grows linearly with the number of cells (compare the sizes at n = 20); the
-exponent changes the quadrature rule (8 nodes per side below n = 10, 16 below 50, 18 above)."""),
+the work done. Time grows linearly with the number of cells (compare the sizes at n = 20; the
+smallest table is too short to time well); the exponent changes the quadrature rule (8 nodes per
+side below n = 10, 16 below 50, 18 above). Read the fraction of peak with care: the built-ins
+are counted at their measured cost, so it says how busy the FMA units are with the work the
+kernel needs; plain arithmetic alone (the figure in parentheses) is a few per cent of the peak,
+because most of the time goes into log1p, exp, asin and acos, which the kernel already keeps
+to the minimum (one log1p and one exp per quadrature node, polynomial sin/cos there)."""),
     ("The same cells, whole table, both engines",
      ["bench_export.py"],
      "Both engines tabulate every cell of one small table; the ratio and their largest difference."),
