@@ -23,6 +23,19 @@ inline void ft_quantity(ft_f theta_l, ft_f phi_l, ft_f *i_d, ft_f *i_s)
 #endif
 }
 
+/* Store the lanes of this work item that lie before `count`. */
+inline void ft_write(ft_f i_d, ft_f i_s, int first, int count, __global float *out_d,
+                     __global float *out_s)
+{
+    float rd[FT_W], rs[FT_W];
+    ft_store(i_d, rd);
+    ft_store(i_s, rs);
+    for (int k = 0; k < FT_W && first + k < count; ++k) {
+        out_d[first + k] = rd[k];
+        out_s[first + k] = rs[k];
+    }
+}
+
 /* Cells are numbered in storage order (H, θ_L, θ_V, φ_L, φ_E), φ_E fastest; work item gid
  * computes cells offset + gid·FT_W + k, k < FT_W, of which the first `count` are stored. */
 __kernel void ft_tabulate(__constant float *th_l, __constant float *ph_l,
@@ -57,13 +70,7 @@ __kernel void ft_tabulate(__constant float *th_l, __constant float *ph_l,
     ft_f i_d, i_s;
     ft_model(theta_l, phi_l, ft_load(tv), ft_load(pe), ft_load(h), n, p0, p1, &i_d, &i_s);
     ft_quantity(theta_l, phi_l, &i_d, &i_s);
-    float rd[FT_W], rs[FT_W];
-    ft_store(i_d, rd);
-    ft_store(i_s, rs);
-    for (int k = 0; k < FT_W && first + k < count; ++k) {
-        out_d[first + k] = rd[k];
-        out_s[first + k] = rs[k];
-    }
+    ft_write(i_d, i_s, first, count, out_d, out_s);
 }
 
 /* The model at arbitrary points (for tests against the NumPy reference, and direct shading). */
@@ -89,13 +96,7 @@ __kernel void ft_evaluate(__global const float *th_l, __global const float *ph_l
     ft_f i_d, i_s;
     ft_model(theta_l, phi_l, ft_load(tv), ft_load(pe), ft_load(h), n, p0, p1, &i_d, &i_s);
     ft_quantity(theta_l, phi_l, &i_d, &i_s);
-    float rd[FT_W], rs[FT_W];
-    ft_store(i_d, rd);
-    ft_store(i_s, rs);
-    for (int k = 0; k < FT_W && first + k < count; ++k) {
-        out_d[first + k] = rd[k];
-        out_s[first + k] = rs[k];
-    }
+    ft_write(i_d, i_s, first, count, out_d, out_s);
 }
 
 #endif /* FT_ENTRY_H */

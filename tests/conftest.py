@@ -40,3 +40,18 @@ def small_table_path(small_tab, tmp_path_factory):
     from fibertab.exrio import write_table
 
     return write_table(tmp_path_factory.mktemp("tables") / "small.exr", small_tab)
+
+
+@pytest.fixture
+def run():
+    """Invoke the ``fibertab`` command line in-process: ``run("export", "-o", path, ...)``."""
+    from click.testing import CliRunner
+
+    from fibertab_cli.main import cli
+
+    runner = CliRunner()
+
+    def invoke(*args):
+        return runner.invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+    return invoke

@@ -11,22 +11,11 @@ import time
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from fibertab.models import MODELS
 from fibertab_cli.main import cli
 
 SMALL = ["-r", "6", "--heights", "3", "-q"]
-
-
-@pytest.fixture
-def run():
-    runner = CliRunner()
-
-    def invoke(*args):
-        return runner.invoke(cli, [str(a) for a in args], catch_exceptions=False)
-
-    return invoke
 
 
 def test_every_command_has_help(run):

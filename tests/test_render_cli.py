@@ -6,21 +6,9 @@ import json
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from fibertab_cli.main import cli
 
 TINY = ["-s", "48x40", "--samples", "1", "-r", "8", "--heights", "5", "-q"]
-
-
-@pytest.fixture
-def run():
-    runner = CliRunner()
-
-    def invoke(*args):
-        return runner.invoke(cli, [str(a) for a in args], catch_exceptions=False)
-
-    return invoke
 
 
 def _exr(path):

@@ -6,23 +6,11 @@ import json
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from fibertab import exrio, schema
 from fibertab.table import from_tabulated
 from fibertab.tabulate import make_spec, tabulate
 from fibertab.validate import validate
-from fibertab_cli.main import cli
-
-
-@pytest.fixture
-def run():
-    runner = CliRunner()
-
-    def invoke(*args):
-        return runner.invoke(cli, [str(a) for a in args], catch_exceptions=False)
-
-    return invoke
 
 
 def _write_with_header(path, source, edit):
