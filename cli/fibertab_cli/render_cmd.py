@@ -22,30 +22,16 @@ def _triple(values: Any) -> str:
     return ",".join(f"{v:g}" for v in values)
 
 
-def _fail(exc: FibertabError) -> click.ClickException:
-    # the same rule as the other commands: bad parameters are usage errors (exit 2), the rest exit 1
-    return click.UsageError(str(exc)) if isinstance(exc, ParameterError) else click.ClickException(str(exc))
-
-
-def _floats(text: str, count: int, what: str) -> tuple[float, ...]:
+def _numbers(text: str, count: int, what: str, kind: type = float) -> tuple:
+    """``count`` comma-separated numbers of type ``kind`` (float or int), or a ParameterError."""
     parts = [p for p in text.replace(" ", ",").split(",") if p]
     try:
-        values = tuple(float(p) for p in parts)
+        values = tuple(kind(p) for p in parts)
     except ValueError:
         values = ()
     if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise ParameterError(f"{what} takes {count} comma-separated numbers; got {text!r}")
-    return values
-
-
-def _ints(text: str, count: int, what: str) -> tuple[int, ...]:
-    parts = [p for p in text.replace(" ", ",").split(",") if p]
-    try:
-        values = tuple(int(p) for p in parts)
-    except ValueError:
-        values = ()
-    if len(values) != count:
-        raise ParameterError(f"{what} takes {count} comma-separated whole numbers; got {text!r}")
+        noun = "whole numbers" if kind is int else "numbers"
+        raise ParameterError(f"{what} takes {count} comma-separated {noun}; got {text!r}")
     return values
 
 
@@ -157,6 +143,7 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
     from fibertab.bumpmap import DEFAULT_SEED, fibrous_map, load_map
     from fibertab.opencl import Runtime
     from fibertab.table import from_tabulated, load
+    from fibertab_cli.main import _fail
 
     try:
         exr_path = exr_path if exr_path is not None else output.with_suffix(".exr")
@@ -167,10 +154,10 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
         w, h = _size(size)
         settings = rd.Settings(
             width=w, height=h, samples=samples, elevation=elevation,
-            lights=tuple(_floats(l, 3, "--light") for l in lights) or DEFAULT_LIGHTS,
-            diffuse=_floats(diffuse, 3, "--diffuse"), specular=_floats(specular, 3, "--specular"),
+            lights=tuple(_numbers(l, 3, "--light") for l in lights) or DEFAULT_LIGHTS,
+            diffuse=_numbers(diffuse, 3, "--diffuse"), specular=_numbers(specular, 3, "--specular"),
             ambient=ambient, topology=topology,
-            map_repeat=_ints(map_repeat, 2, "--map-repeat"))
+            map_repeat=_numbers(map_repeat, 2, "--map-repeat", int))
         if not (math.isfinite(exposure) and exposure > 0.0):
             raise ParameterError(f"--exposure must be a number > 0; got {exposure}")
         given = rd.check_tables([load(p) for p in table_paths])

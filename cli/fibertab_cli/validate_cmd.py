@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from fibertab.errors import FibertabError, ParameterError
+from fibertab.errors import FibertabError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
@@ -33,13 +33,12 @@ def command(file: Path, points: int, samples: int, seed: int, tolerance: float |
     are not the model's values there, within --tolerance).
     """
     from fibertab.validate import validate
+    from fibertab_cli.main import _fail
 
     try:
         report = validate(file, points=points, samples=samples, seed=seed, tolerance=tolerance)
-    except ParameterError as exc:
-        raise click.UsageError(str(exc)) from None
     except FibertabError as exc:
-        raise click.ClickException(str(exc)) from None
+        raise _fail(exc) from None
     if as_json:
         click.echo(json.dumps(report.to_json(), indent=2, ensure_ascii=False))
     else:
