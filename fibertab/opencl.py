@@ -201,18 +201,19 @@ class Runtime:
     def kernel_dir(self) -> Path:
         return kernel_dir()
 
-    def program(self, stem: str, defines: Mapping[str, object]) -> "cl.Program":
-        """The built program ``kernels/<stem>.cl`` for the given ``-D`` defines (cached)."""
+    def program(self, stem: str, defines: Mapping[str, object], width: int | None = None) -> "cl.Program":
+        """The built program ``kernels/<stem>.cl`` for the given ``-D`` defines (cached), with
+        ``width`` cells per work item (the device's :attr:`vector_width` by default)."""
         cl = _cl()
-        key = (stem, tuple(sorted((k, str(v)) for k, v in defines.items())))
+        width = self.vector_width if width is None else int(width)
+        key = (stem, tuple(sorted((k, str(v)) for k, v in {**defines, "FT_W": width}.items())))
         with self._lock:
             if key in self._programs:
                 return self._programs[key]
             path = self.kernel_dir / f"{stem}.cl"
             if not path.is_file():
                 raise KernelError(f"no kernel source {path}")
-            options = ([f"-I{self.kernel_dir}", f"-DFT_W={self.vector_width}"]
-                       + [f"-D{k}={v}" for k, v in key[1]])
+            options = [f"-I{self.kernel_dir}"] + [f"-D{k}={v}" for k, v in key[1]]
             try:
                 prg = cl.Program(self.ctx, path.read_text()).build(options=options)
             except cl.Error as exc:

@@ -34,6 +34,8 @@ SAMPLINGS = ("adapted", "uniform")
 DEFAULT_SAMPLING = "adapted"
 #: cells per kernel launch: bounds the device and staging memory of an export
 DEFAULT_CHUNK = 1 << 20
+#: the tabulation kernels: "fast" (kernels/ft_tab.h, the default) and "direct" (ft_entry.h)
+KERNELS = ("fast", "direct")
 
 Progress = Callable[[int], None]
 
@@ -248,17 +250,31 @@ def _launch_chunks(spec: TableSpec, rt: Runtime, chunk: int):
 
 def tabulate(
     spec: TableSpec, runtime: Runtime | None = None, *, chunk: int = DEFAULT_CHUNK,
-    progress: Progress | None = None, mirror: bool = True,
+    progress: Progress | None = None, mirror: bool = True, kernel: str = "fast",
 ) -> Tabulated:
     """Sample ``spec`` on an OpenCL device.
 
-    The kernel runs over ``chunk`` cells at a time, each chunk copied into the final arrays, so
-    peak memory is the output plus two chunks. ``progress(cells_done)`` is called after each chunk.
-    With ``mirror`` (the default) and symmetric axes of even θ_L and φ_L resolution, the kernel
-    computes only the quarter θ_L > 0, φ_L > 0 and the exact mirror symmetries of every model
-    (MODEL.md §8.1) fill in the rest: a quarter of the work, and tables exactly symmetric.
+    ``kernel`` is ``"fast"`` (the default: kernels/ft_tab.h, which computes what depends on
+    (H, φ) and on (H, φ_L, φ_E) once and then only the θ-dependent part per cell, writing
+    straight into the output) or ``"direct"`` (kernels/ft_entry.h: every cell from scratch,
+    kept as an independent check). Both run over about ``chunk`` cells per launch and call
+    ``progress(cells_done)`` after each. With ``mirror`` (the default) the exact mirror
+    symmetries of every model (MODEL.md §8.1) let the kernels compute only θ_L > 0 and φ_L > 0
+    where the axes are symmetric with even θ_L and φ_L counts: a quarter of the work, and
+    tables exactly symmetric.
     """
+    if kernel not in KERNELS:
+        raise ParameterError(f"unknown kernel {kernel!r}; choose one of: {', '.join(KERNELS)}")
     rt = runtime if runtime is not None else get_runtime()
+    if kernel == "fast":
+        return _tabulate_fast(spec, rt, chunk, progress, mirror)
+    return _tabulate_direct(spec, rt, chunk, progress, mirror)
+
+
+def _tabulate_direct(spec: TableSpec, rt: Runtime, chunk: int, progress: Progress | None,
+                     mirror: bool) -> Tabulated:
+    """The direct kernel over chunks of cells, mirrored on the host (peak memory: the output
+    plus two chunks)."""
     out = {c: np.empty(spec.cells, dtype=spec.dtype) for c in spec.channels}
     if mirror and can_mirror(spec):
         quarter = quarter_spec(spec)
@@ -284,6 +300,255 @@ def tabulate(
                 out[c][offset:offset + count] = vals
             if progress is not None:
                 progress(count)
+    shape = spec.image_shape
+    return Tabulated(spec, {c: v.reshape(shape) for c, v in out.items()}, rt.info.name)
+
+
+@dataclass(frozen=True)
+class SharedNodes:
+    """The specular quadrature nodes that the fast kernel shares between all (θ_L, θ_V) of a
+    (H, φ_L, φ_E) triple (kernels/ft_tab.h): on each side of the peak φ*, graded pieces of
+    widths w0, w0·g, w0·g², ... (w0 = ``first``/√n) with ``nodes`` Gauss–Legendre points each.
+
+    With the Phong lobe S = max(0, cos(θ_L + θ_V) − 2ρ_Lρ_V sin²(φ − φ*))^n the peak does not
+    move with θ, and the lobe's width in φ is 1/(2√n)·√(1 − tan θ_L tan θ_V): where the lobe
+    matters (its peak value cos(θ_L + θ_V)^n is not negligible) it is at least about half of
+    1/(2√n) and at most the whole arc, and graded pieces resolve that whole range. Below
+    ``MIN_EXPONENT`` the lobe's support edge, a kink of order n that moves with θ, can fall
+    inside an arc; the kernel then integrates per cell (and always for Blinn, whose peak moves
+    with θ). tests/test_tabulate_fast.py holds both against the reference and the direct kernel.
+    """
+
+    MIN_EXPONENT = 4.0
+    nodes: int = 6
+    first: float = 0.5
+    growth: float = 3.0
+
+    def width(self, exponent: float) -> float:
+        return self.first / math.sqrt(exponent)
+
+    def slots(self, exponent: float, n_arcs: int, n_floors: int) -> int:
+        """An upper bound on the nodes of one triple: both sides of every arc, to π."""
+        pieces = 2 + math.ceil(math.log(math.pi / self.width(exponent)) / math.log(self.growth))
+        return n_arcs * 2 * max(pieces, 1) * self.nodes + n_floors
+
+    @staticmethod
+    def applies(lobe: str, exponent: float) -> bool:
+        return lobe == "phong" and exponent >= SharedNodes.MIN_EXPONENT
+
+
+SHARED_NODES = SharedNodes()
+#: floats per (θ_L, θ_V) pair handed to the fast kernel
+_PAIR_FLOATS = 8
+#: triples per launch of the fast kernel, at most
+_MAX_TRIPLES = 1 << 14
+
+
+def _fmt_floats(values) -> str:
+    return "{" + ",".join(f"{float(v):.9e}f" for v in values) + "}"
+
+
+#: the largest whole exponent that the fast kernels raise by repeated squaring of 1 − x, whose
+#: float32 rounding costs n·3e-8 of the value (3e-6 at 128); above, 2^(n·x·Q(x)) keeps x exact
+SQUARING_MAX = 128
+
+
+def _fit(f, lo: float, hi: float, tol: float, max_degree: int = 14) -> NDArray[np.float64]:
+    """Power-series coefficients of the lowest-degree Chebyshev fit of f on [lo, hi] whose
+    relative error stays below ``tol`` (or of degree ``max_degree``)."""
+    x = np.linspace(lo, hi, 4001)
+    y = f(x)
+    for deg in range(2, max_degree + 1):
+        fit = np.polynomial.Chebyshev.fit(x, y, deg, domain=[lo, hi])
+        if np.max(np.abs(fit(x) - y) / np.abs(y)) < tol:
+            break
+    return fit.convert(kind=np.polynomial.Polynomial).coef
+
+
+def _log2_1mx_over_x(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """log2(1 − x)/x, −1/ln 2 at x = 0."""
+    safe = np.where(x == 0.0, 1.0, x)
+    return np.where(x == 0.0, -1.0 / math.log(2.0), np.log1p(-safe) / (math.log(2.0) * safe))
+
+
+def _pow_defines(n: float) -> dict[str, object]:
+    """How the fast kernels raise to the power n (kernels/fibertab.h ft_powx)."""
+    if n.is_integer() and n <= SQUARING_MAX:
+        return {"FT_N_INT": int(n)}
+    defines: dict[str, object] = {}
+    exp2_c = _fit(np.exp2, -0.5, 0.5, 2e-8)
+    defines.update({"FT_EXP2_N": exp2_c.size, "FT_EXP2_C": _fmt_floats(exp2_c)})
+    if n > SQUARING_MAX:
+        cut = 24.0 / n
+        q = _fit(_log2_1mx_over_x, 0.0, cut, 2e-9)
+        defines.update({"FT_LOG1P_N": q.size, "FT_LOG1P_C": _fmt_floats(q), "FT_X_CUT": f"{cut:.9e}f"})
+    else:
+        lo, hi = math.sqrt(0.5) - 1.0, math.sqrt(2.0) - 1.0
+        c = _fit(lambda u: -_log2_1mx_over_x(-u), lo, hi, 2e-8)
+        defines.update({"FT_LOG2_N": c.size, "FT_LOG2_C": _fmt_floats(c)})
+    return defines
+
+
+def fast_kernel_defines(model: Model, params: Params, quantity: str, precision: str = "float",
+                        rule: SharedNodes = SHARED_NODES) -> dict[str, object]:
+    """The ``-D`` build options of the fast tabulation kernels (kernels/ft_tab.h)."""
+    defines = kernel_defines(model, params, quantity)
+    n = float(model.kernel_args(params)[0])
+    defines["FT_FAST"] = 1
+    defines["FT_N_REAL"] = f"{n:.9e}f"
+    defines.update(_pow_defines(n))
+    lobe = getattr(params, "lobe", "phong")
+    shared = model.name != "banks1994" and rule.applies(lobe, n)
+    defines["FT_SHARED"] = int(shared)
+    n_arcs, n_floors = {"hast2006": (2, 0), "poulin1990": (1, 1)}.get(model.name, (0, 0))
+    if shared:
+        x, w = np.polynomial.legendre.leggauss(rule.nodes)
+        defines.update({"FT_Q_M": rule.nodes, "FT_Q_X": _fmt_floats(x), "FT_Q_WT": _fmt_floats(w),
+                        "FT_Q_W0": f"{rule.width(n):.9e}f", "FT_Q_G": f"{rule.growth:.9e}f",
+                        "FT_K_MAX": rule.slots(n, n_arcs, n_floors)})
+    else:
+        defines["FT_K_MAX"] = 1
+    defines["FT_OUT_HALF"] = int(precision == "half")
+    return defines
+
+
+@dataclass(frozen=True)
+class _Symmetry:
+    """Which mirrors of MODEL.md §8.1 the fast kernel uses for a spec."""
+
+    b: bool  # B → −B: (φ_L, φ_E) → (−φ_L, −φ_E); compute φ_L > 0 only
+    t: bool  # T → −T: (θ_L, θ_V) → (−θ_L, −θ_V); compute θ_L > 0 only
+
+
+def _symmetry(spec: TableSpec, mirror: bool) -> _Symmetry:
+    def mirrorable(first: str, second: str) -> bool:
+        a, b = spec.axis(first), spec.axis(second)
+        return (mirror and not a.folded and not b.folded and a.count % 2 == 0
+                and _symmetric(a) and _symmetric(b))
+
+    return _Symmetry(b=mirrorable("phi_l", "phi_e"), t=mirrorable("theta_l", "theta_v"))
+
+
+def _pairs(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, NDArray, NDArray]:
+    """The (θ_L, θ_V) pairs the fast kernel computes: their floats (float64 from the float32
+    samples the kernels see, rounded once) and their cell offsets and mirrored offsets."""
+    model = spec.model_obj
+    nh, ntl, ntv, npl, npe = spec.storage_shape
+    tl_all = spec.axis("theta_l").samples.astype(np.float32).astype(np.float64)
+    tv_all = spec.axis("theta_v").samples.astype(np.float32).astype(np.float64)
+    i_tl = np.arange(ntl // 2, ntl) if sym.t else np.arange(ntl)
+    I_TL, I_TV = (g.ravel() for g in np.meshgrid(i_tl, np.arange(ntv), indexing="ij"))
+    tl, tv = tl_all[I_TL], tv_all[I_TV]
+    f = np.empty((tl.size, _PAIR_FLOATS))
+    f[:, 0], f[:, 1] = tl, tv
+    f[:, 2], f[:, 3] = np.sin(tl), np.cos(tl)
+    f[:, 4], f[:, 5] = np.sin(tv), np.cos(tv)
+    f[:, 6] = 2.0 * np.sin(0.5 * (tl + tv)) ** 2  # x0 = 1 − cos(θ_L + θ_V)
+    f[:, 7] = 2.0 * f[:, 3] * f[:, 5]
+    if model.name == "banks1994":  # (2.1) ρ_L^p in the A2 slot (kernels/ft_tab.h)
+        f[:, 7] = np.power(f[:, 3], model.kernel_args(spec.params)[1])
+    row = npl * npe
+    off = (I_TL * ntv + I_TV) * row
+    moff = ((ntl - 1 - I_TL) * ntv + (ntv - 1 - I_TV)) * row if sym.t else np.full(off.size, -1)
+    return f.astype(np.float32).ravel(), off.astype(np.int64), moff.astype(np.int64)
+
+
+def _triples(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, ...]:
+    """The (H, φ_L, φ_E) triples the fast kernel computes, H slowest, φ_E fastest, with their
+    cell offsets and mirrored offsets."""
+    nh, ntl, ntv, npl, npe = spec.storage_shape
+    i_pl = np.arange(npl // 2, npl) if sym.b else np.arange(npl)
+    H, PL, PE = (g.ravel() for g in np.meshgrid(np.arange(nh), i_pl, np.arange(npe), indexing="ij"))
+    block = ntl * ntv * npl * npe
+    off = H * block + PL * npe + PE
+    moff = H * block + (npl - 1 - PL) * npe + (npe - 1 - PE) if sym.b else np.full(off.size, -1)
+    return (H.astype(np.int32), PL.astype(np.int32), PE.astype(np.int32),
+            off.astype(np.int64), moff.astype(np.int64))
+
+
+def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int, progress: Progress | None,
+                   mirror: bool) -> Tabulated:
+    """kernels/ft_tab.h over ``spec``: the (H, φ) setup, then per batch of triples their setup
+    and the main pass, which writes every value (and its mirror images) in place into the
+    output arrays; peak memory is the output plus one batch's nodes."""
+    import pyopencl as cl
+
+    model = spec.model_obj
+    defines = fast_kernel_defines(model, spec.params, spec.quantity, spec.precision)
+    prg_setup = rt.program(model.name, defines, width=1)
+    prg = rt.program(model.name, defines)
+    n, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
+    nh, ntl, ntv, npl, npe = spec.storage_shape
+    sym = _symmetry(spec, mirror)
+    pair_f, pair_off, pair_moff = _pairs(spec, sym)
+    tri_h, tri_pl, tri_pe, tri_off, tri_moff = _triples(spec, sym)
+    n_pair, n_tri = pair_off.size, tri_off.size
+    per_value = (2 if sym.b else 1) * (2 if sym.t else 1)  # cells each computed value fills
+    k_max = int(defines["FT_K_MAX"])
+    n_seg = {"hast2006": 2, "poulin1990": 2}.get(model.name, 0)
+    hdr_floats = 6 + 2 * {"hast2006": 2, "poulin1990": 1}.get(model.name, 0)
+
+    out = {c: np.empty(spec.cells, dtype=spec.dtype) for c in spec.channels}
+    mf = cl.mem_flags
+    f32 = np.float32
+    bufs: list = []
+
+    def buf(array: NDArray, flags: int = mf.READ_ONLY) -> "cl.Buffer":
+        b = cl.Buffer(rt.ctx, flags | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(array))
+        bufs.append(b)
+        return b
+
+    def scratch(nbytes: int) -> "cl.Buffer":
+        b = cl.Buffer(rt.ctx, mf.READ_WRITE, size=max(int(nbytes), 4))
+        bufs.append(b)
+        return b
+
+    ph_l = spec.axis("phi_l").samples.astype(f32)
+    ph_e = spec.axis("phi_e").samples.astype(f32)
+    hs = spec.heights.astype(f32)
+    # the output, written in place by the kernel (zero-copy on CPU devices)
+    outs = [cl.Buffer(rt.ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=out[c]) for c in spec.channels]
+    try:
+        b_phl, b_phe, b_hs = buf(ph_l), buf(ph_e), buf(hs)
+        b_pair, b_poff, b_pmoff = buf(pair_f), buf(pair_off), buf(pair_moff)
+        b_th, b_tpl, b_tpe = buf(tri_h), buf(tri_pl), buf(tri_pe)
+        b_toff, b_tmoff = buf(tri_off), buf(tri_moff)
+        # per (H, φ): the visible interval of every arc and floor, φ_L rows then φ_E rows
+        phis = np.concatenate([ph_l, ph_e])
+        b_seg = scratch(nh * phis.size * max(n_seg, 1) * 8)
+        if n_seg:
+            cl.Kernel(prg_setup, "ft_setup_arcs")(
+                rt.queue, (nh * phis.size,), None, buf(phis), np.int32(phis.size), b_hs,
+                np.int32(nh), p0, p1, b_seg)
+        # triples per launch: about `chunk` cells, at most _MAX_TRIPLES (bounds the nodes' memory)
+        batch = int(max(1, min(_MAX_TRIPLES, n_tri, chunk // max(1, n_pair * per_value))))
+        b_hdr = scratch(batch * hdr_floats * 4)
+        b_nodes = scratch(batch * k_max * 8)
+        b_nn = scratch(batch * 4)
+        setup = cl.Kernel(prg_setup, "ft_setup_triples")
+        main = cl.Kernel(prg, "ft_tabulate_fast")
+        n_vec = -(-n_pair // rt.vector_width)
+        for t0 in range(0, n_tri, batch):
+            count = min(batch, n_tri - t0)
+            setup(rt.queue, (count,), None, b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count),
+                  b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1,
+                  b_hdr, b_nodes, b_nn)
+            main(rt.queue, (n_vec, count), None, b_pair, b_poff, b_pmoff, np.int32(n_pair),
+                 b_toff, b_tmoff, np.int32(t0), b_hdr, b_nodes, b_nn, p0, p1, *outs)
+            if progress is not None:
+                rt.queue.finish()
+                progress(count * n_pair * per_value)
+        for b, c in zip(outs, spec.channels):  # the host's view of what the kernel wrote
+            mapped, _ = cl.enqueue_map_buffer(rt.queue, b, cl.map_flags.READ, 0, out[c].shape,
+                                              out[c].dtype, is_blocking=True)
+            mapped.base.release()
+        rt.queue.finish()
+    except cl.Error as exc:
+        raise KernelError(f"the {model.name} tabulation kernel failed on {rt.info.name}: {exc}") from None
+    finally:
+        rt.queue.finish()
+        for b in bufs + outs:
+            b.release()
     shape = spec.image_shape
     return Tabulated(spec, {c: v.reshape(shape) for c, v in out.items()}, rt.info.name)
 

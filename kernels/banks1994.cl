@@ -14,4 +14,21 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
     *i_s = select((ft_f)0.0f, exp(n * log1p(-fmin(x, 0.99999994f))), x < 1.0f);
 }
 
+/* For the tabulation kernels (ft_tab.h): no tile; each value depends on (θ_L, θ_V) alone. */
+#define FT_BANKS 1
+#define FT_N_ARCS 0
+#define FT_MAX_OCC 1
+
+inline float ft_tile_period(float H, float p0, float p1)
+{
+    return 1.0f;
+}
+
+inline int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
+                       float *hi, float *ox, float *oy)
+{
+    return 0;
+}
+
 #include "ft_entry.h"
+#include "ft_tab.h"

@@ -59,6 +59,88 @@ __constant float ft_gl_x[FT_GL_N] = FT_GL_X;
 __constant float ft_gl_w[FT_GL_N] = FT_GL_W;
 __constant float ft_breaks[FT_N_BREAKS] = FT_BREAKS;
 
+/* ft_powx(x) = (1 − x)^n without libm (the fast tabulation kernels, ft_tab.h, build with
+ * FT_FAST; the direct kernels keep exp(n log1p(−x))). */
+#ifdef FT_FAST
+#if FT_W == 1
+#define ft_as_i(x) as_int(x)
+#define ft_as_f(x) as_float(x)
+#define ft_cvt_i(x) convert_int(x)
+#define ft_cvt_f(x) convert_float(x)
+#else
+#define ft_as_i(x) FT_CAT(as_int, FT_W)(x)
+#define ft_as_f(x) FT_CAT(as_float, FT_W)(x)
+#define ft_cvt_i(x) FT_CAT(convert_int, FT_W)(x)
+#define ft_cvt_f(x) FT_CAT(convert_float, FT_W)(x)
+#endif
+
+/* (1 − x)^n for x ≥ 0 (0 where x ≥ 1), in one of three ways chosen on the host:
+ *   FT_N_INT, n ≤ 128:  repeated squaring of 1 − x (FT_N_INT is a constant, so the loop unrolls
+ *                       into ~log2 n products); rounding 1 − x costs n·3e-8 relative;
+ *   FT_LOG1P_N (n > 128): 2^(n x Q(x)), Q(x) = log2(1 − x)/x fitted on [0, FT_X_CUT], exact in
+ *                       x where 1 − x would round; 0 beyond FT_X_CUT = 24/n (S < e^−24);
+ *   else (real n ≤ 128): 2^(n log2(1 − x)), log2 through the float's exponent and a fitted
+ *                       polynomial of its mantissa. */
+#if defined(FT_LOG1P_N) || !defined(FT_N_INT)
+__constant float ft_exp2_c[FT_EXP2_N] = FT_EXP2_C;
+
+/* 2^y for y ≤ 0; 0 below −125 */
+inline ft_f ft_exp2_neg(ft_f y)
+{
+    ft_f yc = fmax(y, -126.0f);
+    ft_f k = rint(yc);
+    ft_f f = yc - k; /* |f| ≤ ½ */
+    ft_f r = (ft_f)ft_exp2_c[FT_EXP2_N - 1];
+    for (int i = FT_EXP2_N - 2; i >= 0; --i)
+        r = ft_fma(r, f, ft_exp2_c[i]);
+    return select(r * ft_as_f((ft_cvt_i(k) + 127) << 23), (ft_f)0.0f, y < -125.0f);
+}
+#endif
+
+#if defined(FT_LOG1P_N)
+__constant float ft_log1p_c[FT_LOG1P_N] = FT_LOG1P_C;
+
+inline ft_f ft_powx(ft_f x)
+{
+    ft_f q = (ft_f)ft_log1p_c[FT_LOG1P_N - 1];
+    for (int i = FT_LOG1P_N - 2; i >= 0; --i)
+        q = ft_fma(q, x, ft_log1p_c[i]);
+    return select(ft_exp2_neg(FT_N_REAL * x * q), (ft_f)0.0f, x >= FT_X_CUT);
+}
+#elif defined(FT_N_INT)
+inline ft_f ft_powx(ft_f x)
+{
+    ft_f p = (ft_f)1.0f, q = fmax(1.0f - x, 0.0f);
+    for (int e = FT_N_INT; e != 0; e >>= 1) {
+        if (e & 1)
+            p *= q;
+        q *= q;
+    }
+    return p;
+}
+#else
+__constant float ft_log2_c[FT_LOG2_N] = FT_LOG2_C;
+
+inline ft_f ft_powx(ft_f x)
+{
+    ft_f b = fmax(1.0f - x, 0.0f);
+    /* b = m · 2^e, m ∈ [√½, √2); log2 m = u · P(u), u = m − 1 */
+    ft_i bits = ft_as_i(b);
+    ft_i e = ((bits >> 23) & 0xff) - 127;
+    ft_f m = ft_as_f((bits & 0x007fffff) | 0x3f800000);
+    ft_i big = m > 1.41421356f;
+    m = select(m, 0.5f * m, big);
+    e = select(e, e + 1, big);
+    ft_f u = m - 1.0f;
+    ft_f poly = (ft_f)ft_log2_c[FT_LOG2_N - 1];
+    for (int i = FT_LOG2_N - 2; i >= 0; --i)
+        poly = ft_fma(poly, u, ft_log2_c[i]);
+    ft_f y = FT_N_REAL * ft_fma(u, poly, ft_cvt_f(e));
+    return select(ft_exp2_neg(y), (ft_f)0.0f, b < 1.0e-30f);
+}
+#endif
+#endif /* FT_FAST */
+
 /* Fibre-frame quantities of one (L, V) pair (1.2). */
 typedef struct {
     ft_f theta_l, phi_l, theta_v, phi_e;
@@ -131,7 +213,11 @@ inline ft_f ft_lobe_sc(const ft_lobe *lb, ft_f su, ft_f cu)
     ft_f s2 = su * su;
 #endif
     ft_f x = ft_fma(2.0f * lb->amp, s2, lb->x0);
+#ifdef FT_FAST
+    ft_f S = ft_powx(x);
+#else
     ft_f S = exp(lb->n * log1p(-fmin(x, 0.99999994f)));
+#endif
     return select((ft_f)0.0f, S, x < 1.0f);
 }
 

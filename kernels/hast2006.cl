@@ -28,4 +28,42 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
     *i_s = S / den;
 }
 
+/* The tile for the tabulation kernels (ft_tab.h), in scalars: its period and its arcs. */
+#define FT_N_ARCS 2
+#define FT_MAX_OCC 4
+
+inline float ft_tile_period(float H, float p0, float p1)
+{
+    H = clamp(H, 0.0f, FT_SQRT3);
+    return 2.0f * sqrt(fmax(0.0f, 4.0f - H * H));
+}
+
+/* arc j (0: low fibre, 1: high fibre): centre, exposed range and occluders, as ft_model */
+inline int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
+                       float *hi, float *ox, float *oy)
+{
+    H = clamp(H, 0.0f, FT_SQRT3);
+    float beta = asin(0.5f * H);
+    float a = sqrt(fmax(0.0f, 4.0f - H * H));
+    if (j == 0) {
+        *cx = 0.0f;
+        *cy = 0.0f;
+        *lo = -(FT_HALF_PI - beta);
+        *hi = FT_HALF_PI - beta;
+        ox[0] = -a; oy[0] = H;
+        ox[1] = a;  oy[1] = H;
+        return 2;
+    }
+    *cx = a;
+    *cy = H;
+    *lo = -(FT_HALF_PI + beta);
+    *hi = FT_HALF_PI + beta;
+    ox[0] = 0.0f;     oy[0] = 0.0f;
+    ox[1] = 2.0f * a; oy[1] = 0.0f;
+    ox[2] = -a;       oy[2] = H;
+    ox[3] = 3.0f * a; oy[3] = H;
+    return 4;
+}
+
 #include "ft_entry.h"
+#include "ft_tab.h"

@@ -37,4 +37,40 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
     *i_s = S / den;
 }
 
+/* The tile for the tabulation kernels (ft_tab.h): cylinder 0 and the floor to its right. */
+#define FT_N_ARCS 1
+#define FT_N_FLOORS 1
+#define FT_MAX_OCC 2
+
+inline float ft_tile_period(float H, float p0, float p1)
+{
+    return p0;
+}
+
+inline int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
+                       float *hi, float *ox, float *oy)
+{
+    float top = acos(-p1);
+    *cx = 0.0f;
+    *cy = p1;
+    *lo = -top;
+    *hi = top;
+    ox[0] = -p0; oy[0] = p1;
+    ox[1] = p0;  oy[1] = p1;
+    return 2;
+}
+
+/* the floor x ∈ [w, d − w]; empty (x1 ≤ x0) where the cylinders touch it edge to edge */
+inline int ft_tile_floor(int j, float H, float p0, float p1, float *x0, float *x1, float *ox,
+                         float *oy)
+{
+    float w = sqrt(fmax(0.0f, 1.0f - p1 * p1));
+    *x0 = w;
+    *x1 = p0 - 2.0f * w > 0.0f ? p0 - w : w;
+    ox[0] = 0.0f; oy[0] = p1;
+    ox[1] = p0;   oy[1] = p1;
+    return 2;
+}
+
 #include "ft_entry.h"
+#include "ft_tab.h"
