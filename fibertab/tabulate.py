@@ -32,7 +32,7 @@ DEFAULT_HEIGHTS = 23
 #: the horizon; "uniform": every angle axis at cell centres. H is sampled at equal nodes either way
 SAMPLINGS = ("adapted", "uniform")
 DEFAULT_SAMPLING = "adapted"
-#: cells per kernel launch: bounds the device and staging memory of an export
+#: cells per launch of the direct kernel: bounds the device and staging memory of an export
 DEFAULT_CHUNK = 1 << 20
 #: the tabulation kernels: "fast" (kernels/ft_tab.h, the default) and "direct" (ft_entry.h)
 KERNELS = ("fast", "direct")
@@ -249,7 +249,7 @@ def _launch_chunks(spec: TableSpec, rt: Runtime, chunk: int):
 
 
 def tabulate(
-    spec: TableSpec, runtime: Runtime | None = None, *, chunk: int = DEFAULT_CHUNK,
+    spec: TableSpec, runtime: Runtime | None = None, *, chunk: int | None = None,
     progress: Progress | None = None, mirror: bool = True, kernel: str = "fast",
 ) -> Tabulated:
     """Sample ``spec`` on an OpenCL device.
@@ -257,8 +257,9 @@ def tabulate(
     ``kernel`` is ``"fast"`` (the default: kernels/ft_tab.h, which computes what depends on
     (H, φ) and on (H, φ_L, φ_E) once and then only the θ-dependent part per cell, writing
     straight into the output) or ``"direct"`` (kernels/ft_entry.h: every cell from scratch,
-    kept as an independent check). Both run over about ``chunk`` cells per launch and call
-    ``progress(cells_done)`` after each. With ``mirror`` (the default) the exact mirror
+    kept as an independent check). Both run over about ``chunk`` cells per launch (by default
+    :data:`DEFAULT_CHUNK` for the direct kernel, up to 16384 (H, φ_L, φ_E) triples for the fast
+    one) and call ``progress(cells_done)`` after each. With ``mirror`` (the default) the exact mirror
     symmetries of every model (MODEL.md §8.1) let the kernels compute only θ_L > 0 and φ_L > 0
     where the axes are symmetric with even θ_L and φ_L counts: a quarter of the work, and
     tables exactly symmetric.
@@ -268,7 +269,7 @@ def tabulate(
     rt = runtime if runtime is not None else get_runtime()
     if kernel == "fast":
         return _tabulate_fast(spec, rt, chunk, progress, mirror)
-    return _tabulate_direct(spec, rt, chunk, progress, mirror)
+    return _tabulate_direct(spec, rt, DEFAULT_CHUNK if chunk is None else chunk, progress, mirror)
 
 
 def _tabulate_direct(spec: TableSpec, rt: Runtime, chunk: int, progress: Progress | None,
@@ -342,6 +343,8 @@ SHARED_NODES = SharedNodes()
 _PAIR_FLOATS = 8
 #: triples per launch of the fast kernel, at most
 _MAX_TRIPLES = 1 << 14
+import os as _os
+_LOCAL = tuple(int(v) for v in _os.environ["FT_LOCAL"].split(",")) if _os.environ.get("FT_LOCAL") else None
 
 
 def _fmt_floats(values) -> str:
@@ -374,7 +377,7 @@ def _log2_1mx_over_x(x: NDArray[np.float64]) -> NDArray[np.float64]:
 def _pow_defines(n: float) -> dict[str, object]:
     """How the fast kernels raise to the power n (kernels/fibertab.h ft_powx)."""
     if n.is_integer() and n <= SQUARING_MAX:
-        return {"FT_N_INT": int(n)}
+        return {"FT_N_INT": int(n), "FT_N_BITS": int(n).bit_length()}
     defines: dict[str, object] = {}
     exp2_c = _fit(np.exp2, -0.5, 0.5, 2e-8)
     defines.update({"FT_EXP2_N": exp2_c.size, "FT_EXP2_C": _fmt_floats(exp2_c)})
@@ -466,7 +469,7 @@ def _triples(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, ...]:
             off.astype(np.int64), moff.astype(np.int64))
 
 
-def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int, progress: Progress | None,
+def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Progress | None,
                    mirror: bool) -> Tabulated:
     """kernels/ft_tab.h over ``spec``: the (H, φ) setup, then per batch of triples their setup
     and the main pass, which writes every value (and its mirror images) in place into the
@@ -520,21 +523,28 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int, progress: Progress 
             cl.Kernel(prg_setup, "ft_setup_arcs")(
                 rt.queue, (nh * phis.size,), None, buf(phis), np.int32(phis.size), b_hs,
                 np.int32(nh), p0, p1, b_seg)
-        # triples per launch: about `chunk` cells, at most _MAX_TRIPLES (bounds the nodes' memory)
-        batch = int(max(1, min(_MAX_TRIPLES, n_tri, chunk // max(1, n_pair * per_value))))
+        # whole (H, φ_L) rows of triples per launch: about `chunk` cells, at most
+        # _MAX_TRIPLES triples (which bounds the nodes' memory)
+        row = npe
+        cells_per_row = max(1, n_pair * per_value * row)
+        rows = _MAX_TRIPLES // row if chunk is None else chunk // cells_per_row
+        rows = int(max(1, min(rows, n_tri // row)))
+        batch = rows * row
         b_hdr = scratch(batch * hdr_floats * 4)
-        b_nodes = scratch(batch * k_max * 8)
+        b_s2 = scratch(batch * k_max * 4)
+        b_w = scratch(batch * k_max * 4)
         b_nn = scratch(batch * 4)
         setup = cl.Kernel(prg_setup, "ft_setup_triples")
         main = cl.Kernel(prg, "ft_tabulate_fast")
-        n_vec = -(-n_pair // rt.vector_width)
+        n_blocks = -(-npe // rt.vector_width)
         for t0 in range(0, n_tri, batch):
             count = min(batch, n_tri - t0)
             setup(rt.queue, (count,), None, b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count),
                   b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1,
-                  b_hdr, b_nodes, b_nn)
-            main(rt.queue, (n_vec, count), None, b_pair, b_poff, b_pmoff, np.int32(n_pair),
-                 b_toff, b_tmoff, np.int32(t0), b_hdr, b_nodes, b_nn, p0, p1, *outs)
+                  b_hdr, b_s2, b_w, b_nn)
+            main(rt.queue, (n_blocks, count // row), _LOCAL, b_pair, b_poff, b_pmoff,
+                 np.int32(n_pair), b_toff, b_tmoff, np.int32(t0), np.int32(npe), b_hdr, b_s2,
+                 b_w, b_nn, p0, p1, *outs)
             if progress is not None:
                 rt.queue.finish()
                 progress(count * n_pair * per_value)

@@ -19,12 +19,12 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
 #define FT_N_ARCS 0
 #define FT_MAX_OCC 1
 
-inline float ft_tile_period(float H, float p0, float p1)
+FT_INLINE float ft_tile_period(float H, float p0, float p1)
 {
     return 1.0f;
 }
 
-inline int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
+FT_INLINE int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
                        float *hi, float *ox, float *oy)
 {
     return 0;

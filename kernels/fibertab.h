@@ -31,19 +31,41 @@
 #define FT_BRDF 0
 #endif
 
+/* PoCL's CPU compiler (as pip ships it) inlines neither the helpers nor its own built-ins
+ * (fmax, vload16, select, ... are calls that spill every vector to the stack), so the helpers
+ * are forced inline, and the fast kernels' inner loops use the operators below instead of
+ * built-ins. FT_PLAIN_INLINE=1 restores plain `inline` (bench/bench_speed.py measures both). */
+#ifndef FT_PLAIN_INLINE
+#define FT_PLAIN_INLINE 0
+#endif
+#if FT_PLAIN_INLINE
+#define FT_INLINE inline
+#else
+#define FT_INLINE __attribute__((always_inline)) inline
+#endif
+
 #define FT_CAT2(a, b) a##b
 #define FT_CAT(a, b) FT_CAT2(a, b)
 #if FT_W == 1
 typedef float ft_f;
 typedef int ft_i;
+typedef float ft_fu;
 #define ft_load(p) (*(p))
 #define ft_store(v, p) (*(p) = (v))
 #else
 typedef FT_CAT(float, FT_W) ft_f;
 typedef FT_CAT(int, FT_W) ft_i;
+/* the same vector with the alignment of a float: loads and stores at any float address */
+typedef float ft_fu __attribute__((ext_vector_type(FT_W), aligned(4)));
 #define ft_load(p) FT_CAT(vload, FT_W)(0, p)
 #define ft_store(v, p) FT_CAT(vstore, FT_W)(v, 0, p)
 #endif
+/* loads and stores of FT_W floats in the global address space, without built-ins */
+#define ft_loadg(p) (*(__global const ft_fu *)(p))
+#define ft_storeg(v, p) (*(__global ft_fu *)(p) = (v))
+/* max and min of a vector and a vector or scalar, without built-ins */
+#define ft_vmax(a, b) ((a) > (b) ? (a) : (ft_f)(b))
+#define ft_vmin(a, b) ((a) < (b) ? (a) : (ft_f)(b))
 
 /* a·b + c. Not the fma() built-in: PoCL implements it for vectors far slower (22 vs 206
  * GFLOP/s for float16 here, bench/bench_speed.py) than the FMA instructions that the compiler
@@ -65,13 +87,13 @@ __constant float ft_breaks[FT_N_BREAKS] = FT_BREAKS;
 #if FT_W == 1
 #define ft_as_i(x) as_int(x)
 #define ft_as_f(x) as_float(x)
-#define ft_cvt_i(x) convert_int(x)
-#define ft_cvt_f(x) convert_float(x)
+#define ft_cvt_i(x) ((int)(x))
+#define ft_cvt_f(x) ((float)(x))
 #else
 #define ft_as_i(x) FT_CAT(as_int, FT_W)(x)
 #define ft_as_f(x) FT_CAT(as_float, FT_W)(x)
-#define ft_cvt_i(x) FT_CAT(convert_int, FT_W)(x)
-#define ft_cvt_f(x) FT_CAT(convert_float, FT_W)(x)
+#define ft_cvt_i(x) __builtin_convertvector((x), ft_i)
+#define ft_cvt_f(x) __builtin_convertvector((x), ft_f)
 #endif
 
 /* (1 − x)^n for x ≥ 0 (0 where x ≥ 1), in one of three ways chosen on the host:
@@ -84,35 +106,38 @@ __constant float ft_breaks[FT_N_BREAKS] = FT_BREAKS;
 #if defined(FT_LOG1P_N) || !defined(FT_N_INT)
 __constant float ft_exp2_c[FT_EXP2_N] = FT_EXP2_C;
 
-/* 2^y for y ≤ 0; 0 below −125 */
-inline ft_f ft_exp2_neg(ft_f y)
+/* 2^y for y ≤ 0; 0 below −125 (operators only: see FT_INLINE) */
+FT_INLINE ft_f ft_exp2_neg(ft_f y)
 {
-    ft_f yc = fmax(y, -126.0f);
-    ft_f k = rint(yc);
-    ft_f f = yc - k; /* |f| ≤ ½ */
+    ft_f yc = ft_vmax(y, -126.0f);
+    ft_f k = (yc + 12582912.0f) - 12582912.0f; /* round to nearest: 1.5·2^23 */
+    ft_f f = yc - k;                           /* |f| ≤ ½ */
     ft_f r = (ft_f)ft_exp2_c[FT_EXP2_N - 1];
     for (int i = FT_EXP2_N - 2; i >= 0; --i)
         r = ft_fma(r, f, ft_exp2_c[i]);
-    return select(r * ft_as_f((ft_cvt_i(k) + 127) << 23), (ft_f)0.0f, y < -125.0f);
+    ft_i e = (ft_cvt_i(k) + 127) << 23;
+    return y < -125.0f ? (ft_f)0.0f : r * ft_as_f(e);
 }
 #endif
 
 #if defined(FT_LOG1P_N)
 __constant float ft_log1p_c[FT_LOG1P_N] = FT_LOG1P_C;
 
-inline ft_f ft_powx(ft_f x)
+FT_INLINE ft_f ft_powx(ft_f x)
 {
     ft_f q = (ft_f)ft_log1p_c[FT_LOG1P_N - 1];
     for (int i = FT_LOG1P_N - 2; i >= 0; --i)
         q = ft_fma(q, x, ft_log1p_c[i]);
-    return select(ft_exp2_neg(FT_N_REAL * x * q), (ft_f)0.0f, x >= FT_X_CUT);
+    return x >= FT_X_CUT ? (ft_f)0.0f : ft_exp2_neg(FT_N_REAL * x * q);
 }
 #elif defined(FT_N_INT)
-inline ft_f ft_powx(ft_f x)
+FT_INLINE ft_f ft_powx(ft_f x)
 {
-    ft_f p = (ft_f)1.0f, q = fmax(1.0f - x, 0.0f);
-    for (int e = FT_N_INT; e != 0; e >>= 1) {
-        if (e & 1)
+    ft_f p = (ft_f)1.0f, q = ft_vmax(1.0f - x, 0.0f);
+    /* a constant trip count, so that the loop unrolls and the bit tests fold away */
+#pragma unroll
+    for (int i = 0; i < FT_N_BITS; ++i) {
+        if ((FT_N_INT >> i) & 1)
             p *= q;
         q *= q;
     }
@@ -121,22 +146,22 @@ inline ft_f ft_powx(ft_f x)
 #else
 __constant float ft_log2_c[FT_LOG2_N] = FT_LOG2_C;
 
-inline ft_f ft_powx(ft_f x)
+FT_INLINE ft_f ft_powx(ft_f x)
 {
-    ft_f b = fmax(1.0f - x, 0.0f);
+    ft_f b = ft_vmax(1.0f - x, 0.0f);
     /* b = m · 2^e, m ∈ [√½, √2); log2 m = u · P(u), u = m − 1 */
     ft_i bits = ft_as_i(b);
     ft_i e = ((bits >> 23) & 0xff) - 127;
     ft_f m = ft_as_f((bits & 0x007fffff) | 0x3f800000);
     ft_i big = m > 1.41421356f;
-    m = select(m, 0.5f * m, big);
-    e = select(e, e + 1, big);
+    m = big ? 0.5f * m : m;
+    e = big ? e + 1 : e;
     ft_f u = m - 1.0f;
     ft_f poly = (ft_f)ft_log2_c[FT_LOG2_N - 1];
     for (int i = FT_LOG2_N - 2; i >= 0; --i)
         poly = ft_fma(poly, u, ft_log2_c[i]);
     ft_f y = FT_N_REAL * ft_fma(u, poly, ft_cvt_f(e));
-    return select(ft_exp2_neg(y), (ft_f)0.0f, b < 1.0e-30f);
+    return b < 1.0e-30f ? (ft_f)0.0f : ft_exp2_neg(y);
 }
 #endif
 #endif /* FT_FAST */
@@ -147,7 +172,7 @@ typedef struct {
     ft_f rho_l, rho_v, l_t, v_t;
 } ft_dirs;
 
-inline ft_dirs ft_make_dirs(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e)
+FT_INLINE ft_dirs ft_make_dirs(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e)
 {
     ft_dirs d;
     d.theta_l = theta_l;
@@ -171,7 +196,7 @@ typedef struct {
     float n;    /* exponent */
 } ft_lobe;
 
-inline ft_lobe ft_make_lobe(const ft_dirs *d, float n)
+FT_INLINE ft_lobe ft_make_lobe(const ft_dirs *d, float n)
 {
     ft_lobe lb;
     lb.n = n;
@@ -205,7 +230,7 @@ inline ft_lobe ft_make_lobe(const ft_dirs *d, float n)
 }
 
 /* S from sin u and cos u, u = φ − peak */
-inline ft_f ft_lobe_sc(const ft_lobe *lb, ft_f su, ft_f cu)
+FT_INLINE ft_f ft_lobe_sc(const ft_lobe *lb, ft_f su, ft_f cu)
 {
 #if FT_LOBE_BLINN
     ft_f s2 = su * su / (2.0f * (1.0f + cu)); /* sin²(u/2), without cancellation */
@@ -222,7 +247,7 @@ inline ft_f ft_lobe_sc(const ft_lobe *lb, ft_f su, ft_f cu)
 }
 
 /* S at distance u from the peak */
-inline ft_f ft_lobe_at(const ft_lobe *lb, ft_f u)
+FT_INLINE ft_f ft_lobe_at(const ft_lobe *lb, ft_f u)
 {
     ft_f cu;
     ft_f su = sincos(u, &cu);
@@ -233,7 +258,7 @@ inline ft_f ft_lobe_at(const ft_lobe *lb, ft_f u)
  * for the 2-D direction (s, c) = (sin φ_w, cos φ_w). (3.3): occluded iff
  * |Δ⊥ + sin ψ| < 1 and cos ψ < Δ∥; for circles that do not overlap this cuts one end:
  * from the left when Δ⊥ ≥ 0, from the right when Δ⊥ < 0. */
-inline void ft_occlude(ft_f c0x, ft_f c0y, ft_f c1x, ft_f c1y, ft_f s, ft_f c,
+FT_INLINE void ft_occlude(ft_f c0x, ft_f c0y, ft_f c1x, ft_f c1y, ft_f s, ft_f c,
                        ft_f *l_cut, ft_f *r_cut)
 {
     ft_f dx = c0x - c1x, dy = c0y - c1y;
@@ -256,7 +281,7 @@ inline void ft_occlude(ft_f c0x, ft_f c0y, ft_f c1x, ft_f c1y, ft_f s, ft_f c,
 
 /* The φ-interval [*a, *b] of arc [lo, hi] on circle (cx, cy) that faces φ_w and is not
  * occluded by any of the n_occ circles (ox[i], oy[i]); b ≤ a: empty. */
-inline void ft_visible_arc(ft_f cx, ft_f cy, ft_f lo, ft_f hi, const ft_f *ox, const ft_f *oy,
+FT_INLINE void ft_visible_arc(ft_f cx, ft_f cy, ft_f lo, ft_f hi, const ft_f *ox, const ft_f *oy,
                            int n_occ, ft_f phi_w, ft_f *a, ft_f *b)
 {
     ft_f c;
@@ -270,7 +295,7 @@ inline void ft_visible_arc(ft_f cx, ft_f cy, ft_f lo, ft_f hi, const ft_f *ox, c
 
 /* The x-interval [*a, *b] of the floor segment [x0, x1] (y = 0) whose rays along φ_w miss
  * the circles (ox[i], oy[i]); each occluder cuts the end next to it. */
-inline void ft_visible_floor(float x0, float x1, const float *ox, const float *oy, int n_occ,
+FT_INLINE void ft_visible_floor(float x0, float x1, const float *ox, const float *oy, int n_occ,
                              ft_f phi_w, ft_f *a, ft_f *b)
 {
     ft_f c;
@@ -295,7 +320,7 @@ inline void ft_visible_floor(float x0, float x1, const float *ox, const float *o
 
 /* F(b) − F(a) of the antiderivative F of cos(φ − φ_L) cos(φ − φ_E) (3.4), without cancelling
  * the two O(1) values: with w = b − a, ½ w cos(φ_L − φ_E) + ½ sin w cos(a + b − φ_L − φ_E). */
-inline ft_f ft_F_diff(ft_f a, ft_f b, const ft_dirs *d)
+FT_INLINE ft_f ft_F_diff(ft_f a, ft_f b, const ft_dirs *d)
 {
     ft_f w = b - a;
     return 0.5f * (w * cos(d->phi_l - d->phi_e) + sin(w) * cos((a - d->phi_l) + (b - d->phi_e)));
@@ -304,7 +329,7 @@ inline ft_f ft_F_diff(ft_f a, ft_f b, const ft_dirs *d)
 /* sin u and cos u for |u| ≤ π/2 (the quadrature nodes never lie further from the peak):
  * Taylor polynomials to u¹¹ and u¹², whose first omitted terms are below 6e-8 there. Cheaper
  * than the sincos() built-in, which reduces any argument first. */
-inline ft_f ft_sincos_small(ft_f u, ft_f *c)
+FT_INLINE ft_f ft_sincos_small(ft_f u, ft_f *c)
 {
     ft_f u2 = u * u;
     *c = ft_fma(u2, ft_fma(u2, ft_fma(u2, ft_fma(u2, ft_fma(u2, ft_fma(u2, 2.08767570e-9f, -2.75573192e-7f),
@@ -314,7 +339,7 @@ inline ft_f ft_sincos_small(ft_f u, ft_f *c)
 }
 
 /* The specular integrand S(φ) cos(φ − φ_E) [ρ_L cos(φ − φ_L)] at φ = peak + sign·u. */
-inline ft_f ft_spec_integrand(const ft_lobe *lb, const ft_dirs *d, ft_f u, float sign)
+FT_INLINE ft_f ft_spec_integrand(const ft_lobe *lb, const ft_dirs *d, ft_f u, float sign)
 {
     ft_f cu;
     ft_f su = ft_sincos_small(u, &cu);
@@ -327,7 +352,7 @@ inline ft_f ft_spec_integrand(const ft_lobe *lb, const ft_dirs *d, ft_f u, float
 }
 
 /* ∫ over one side of the peak, u ∈ [u0, u1] from it, in pieces cut at ft_breaks·σ. */
-inline ft_f ft_spec_side(const ft_lobe *lb, const ft_dirs *d, float sign, ft_f u0, ft_f u1)
+FT_INLINE ft_f ft_spec_side(const ft_lobe *lb, const ft_dirs *d, float sign, ft_f u0, ft_f u1)
 {
     ft_f total = 0.0f;
     ft_f lo = u0;
@@ -345,7 +370,7 @@ inline ft_f ft_spec_side(const ft_lobe *lb, const ft_dirs *d, float sign, ft_f u
 }
 
 /* ∫_a^b S(φ) cos(φ − φ_E) [ρ_L cos(φ − φ_L)] dφ (3.6), split at the peak. */
-inline ft_f ft_spec_integral(const ft_lobe *lb, const ft_dirs *d, ft_f a, ft_f b)
+FT_INLINE ft_f ft_spec_integral(const ft_lobe *lb, const ft_dirs *d, ft_f a, ft_f b)
 {
     a = fmax(a, lb->peak - lb->hsup);
     b = fmin(b, lb->peak + lb->hsup);
@@ -358,7 +383,7 @@ inline ft_f ft_spec_integral(const ft_lobe *lb, const ft_dirs *d, ft_f a, ft_f b
 }
 
 /* Add one arc's diffuse J and specular integral over its visible-and-lit interval. */
-inline void ft_arc_terms(ft_f cx, ft_f cy, ft_f lo, ft_f hi, const ft_f *ox, const ft_f *oy,
+FT_INLINE void ft_arc_terms(ft_f cx, ft_f cy, ft_f lo, ft_f hi, const ft_f *ox, const ft_f *oy,
                          int n_occ, const ft_dirs *d, const ft_lobe *lb, ft_f *J, ft_f *S)
 {
     ft_f av, bv, al, bl;

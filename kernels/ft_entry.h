@@ -12,7 +12,7 @@
 /* intensity → stored quantity: f = I / (N·L) with N·L = cos θ_L cos φ_L (§7).
  * The intensities are bounded by [0, 1] exactly (a normalised average of n·L ≤ ρ_L ≤ 1 and
  * of S ≤ 1); float32 rounding near grazing views can step a few 1e-6 past that, so clamp. */
-inline void ft_quantity(ft_f theta_l, ft_f phi_l, ft_f *i_d, ft_f *i_s)
+FT_INLINE void ft_quantity(ft_f theta_l, ft_f phi_l, ft_f *i_d, ft_f *i_s)
 {
     *i_d = clamp(*i_d, 0.0f, 1.0f);
     *i_s = clamp(*i_s, 0.0f, 1.0f);
@@ -24,7 +24,7 @@ inline void ft_quantity(ft_f theta_l, ft_f phi_l, ft_f *i_d, ft_f *i_s)
 }
 
 /* Store the lanes of this work item that lie before `count`. */
-inline void ft_write(ft_f i_d, ft_f i_s, int first, int count, __global float *out_d,
+FT_INLINE void ft_write(ft_f i_d, ft_f i_s, int first, int count, __global float *out_d,
                      __global float *out_s)
 {
     float rd[FT_W], rs[FT_W];

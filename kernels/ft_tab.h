@@ -90,9 +90,11 @@ __kernel void ft_setup_arcs(__global const float *phis, const int n_phi,
 __constant float ft_q_x[FT_Q_M] = FT_Q_X;
 __constant float ft_q_w[FT_Q_M] = FT_Q_WT;
 
-/* Append the nodes of one side of the peak, u ∈ [u0, u1] from it, in graded pieces. */
-inline int ft_side_nodes(float u0, float u1, float sign, float ce_c, float ce_s, float cl_c,
-                         float cl_s, float inv_den, int k, __global float2 *nodes)
+/* Append the nodes of one side of the peak, u ∈ [u0, u1] from it, in graded pieces; node k of
+ * the triple goes to s2[k·stride], w[k·stride]. */
+FT_INLINE int ft_side_nodes(float u0, float u1, float sign, float ce_c, float ce_s, float cl_c,
+                         float cl_s, float inv_den, int k, __global float *s2, __global float *wt,
+                         int stride)
 {
     float lo = 0.0f, hi = FT_Q_W0;
     while (lo < u1 && k + FT_Q_M <= FT_K_MAX) {
@@ -106,7 +108,9 @@ inline int ft_side_nodes(float u0, float u1, float sign, float ce_c, float ce_s,
 #if FT_SPEC_COS
                 w *= cl_c * cu - sign * cl_s * su;
 #endif
-                nodes[k++] = (float2)(su * su, w);
+                s2[k * stride] = su * su;
+                wt[k * stride] = w;
+                ++k;
             }
         }
         lo = hi;
@@ -124,8 +128,8 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
                                __global const float *ph_l, __global const float *ph_e,
                                __global const float *hs, const int n_pl, const int n_pe,
                                __global const float2 *seg, const float p0, const float p1,
-                               __global float *hdr, __global float2 *nodes,
-                               __global int *n_nodes)
+                               __global float *hdr, __global float *node_s2,
+                               __global float *node_w, __global int *n_nodes)
 {
     int t = get_global_id(0), tg = t0 + t; /* in this batch, in the whole table */
     if (t >= n_tri)
@@ -145,6 +149,9 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
     float peak = 0.5f * (phi_l + phi_e);
     float J = 0.0f;
     int k = 0;
+    /* the nodes of a (H, φ_L) row lie as [node][φ_E], so that lanes over φ_E load vectors */
+    long node0 = ((long)(t / n_pe) * FT_K_MAX) * n_pe + t % n_pe;
+    __global float *s2 = node_s2 + node0, *wt = node_w + node0;
     for (int j = 0; j < FT_N_ARCS; ++j) {
         float a = fmax(sl[j].x, se[j].x), b = fmax(fmin(sl[j].y, se[j].y), a);
         h[FT_H_SEG + 2 * j] = a;
@@ -157,8 +164,8 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
             /* right of the peak: u ∈ [max(a, φ*) − φ*, b − φ*]; left: [φ* − min(b, φ*), φ* − a] */
             float r0 = fmax(a, peak) - peak, r1 = fmax(b - peak, r0);
             float l0 = peak - fmin(b, peak), l1 = fmax(peak - a, l0);
-            k = ft_side_nodes(r0, r1, 1.0f, d_c, d_s, d_c, -d_s, inv_den, k, nodes + (long)t * FT_K_MAX);
-            k = ft_side_nodes(l0, l1, -1.0f, d_c, d_s, d_c, -d_s, inv_den, k, nodes + (long)t * FT_K_MAX);
+            k = ft_side_nodes(r0, r1, 1.0f, d_c, d_s, d_c, -d_s, inv_den, k, s2, wt, n_pe);
+            k = ft_side_nodes(l0, l1, -1.0f, d_c, d_s, d_c, -d_s, inv_den, k, s2, wt, n_pe);
         }
 #endif
     }
@@ -177,7 +184,9 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
 #if FT_SPEC_COS
         w *= cos_l;
 #endif
-        nodes[(long)t * FT_K_MAX + k++] = (float2)(sp * sp, w);
+        s2[k * n_pe] = sp * sp;
+        wt[k * n_pe] = w;
+        ++k;
     }
 #endif
 #endif
@@ -188,6 +197,24 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
     h[FT_H_INV_DEN] = inv_den;
     h[FT_H_FLOOR] = floor_len * inv_den;
     n_nodes[t] = k;
+#if FT_SHARED
+    /* Sort the nodes by sin²(φ − φ*): the lobe's support is sin² < (1 − x0)/A2, so a cell's
+     * sum can stop at the first node past it (insertion sort: the list is ≤ 5 sorted runs). */
+    for (int i = 1; i < k; ++i) {
+        float si = s2[i * n_pe], wi = wt[i * n_pe];
+        int j = i - 1;
+        for (; j >= 0 && s2[j * n_pe] > si; --j) {
+            s2[(j + 1) * n_pe] = s2[j * n_pe];
+            wt[(j + 1) * n_pe] = wt[j * n_pe];
+        }
+        s2[(j + 1) * n_pe] = si;
+        wt[(j + 1) * n_pe] = wi;
+    }
+    for (; k < FT_K_MAX; ++k) { /* lanes of a vector may run past this triple's nodes */
+        s2[k * n_pe] = 2.0f;        /* past every support (sin² ≤ 1) */
+        wt[k * n_pe] = 0.0f;
+    }
+#endif
 }
 #endif /* FT_W == 1 */
 
@@ -201,102 +228,154 @@ typedef float ft_out_t;
 #define ft_put(v, i, p) ((p)[i] = (v))
 #endif
 
-/* Pair q (dimension 0, FT_W per work item, n_pair in all) of triple t0 + t (dimension 1:
- * t, whose setup is row t of hdr, nodes and n_nodes). Pair data per pair (host, float64 rounded to float): θ_L, θ_V, sin and cos of both,
- * x0 = 2 sin²((θ_L + θ_V)/2) = 1 − cos(θ_L + θ_V), A2 = 2 cos θ_L cos θ_V. A value goes to cell
- * tri_off[t] + pair_off[q] and, where the mirrors exist (offset ≥ 0), to tri_moff[t] (B → −B)
- * and pair_moff[q] (T → −T) combined with either. */
+#if FT_W == 1
+#define ft_put_vec(v, i, p) ft_put((v), (i), (p))
+#define ft_reverse(v) (v)
+#else
+#if FT_OUT_HALF
+#define ft_put_vec(v, i, p) FT_CAT(vstore_half, FT_CAT(FT_W, _rte))((v), 0, (p) + (i))
+#else
+#define ft_put_vec(v, i, p) ft_storeg((v), (p) + (i))
+#endif
+#if FT_W == 2
+#define ft_reverse(v) __builtin_shufflevector((v), (v), 1, 0)
+#elif FT_W == 4
+#define ft_reverse(v) __builtin_shufflevector((v), (v), 3, 2, 1, 0)
+#elif FT_W == 8
+#define ft_reverse(v) __builtin_shufflevector((v), (v), 7, 6, 5, 4, 3, 2, 1, 0)
+#else
+#define ft_reverse(v) __builtin_shufflevector((v), (v), 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0)
+#endif
+#endif
+
+/* Store one vector of values, lanes = consecutive φ_E of one (H, θ_L, θ_V, φ_L) row, at cell
+ * base and, mirrored B → −B (φ_E reversed), at mbase + lanes − 1 − k. */
+FT_INLINE void ft_put_row(ft_f v, int lanes, long base, long mbase, __global ft_out_t *out)
+{
+    if (lanes == FT_W) {
+        ft_put_vec(v, base, out);
+        if (mbase >= 0)
+            ft_put_vec(ft_reverse(v), mbase, out);
+        return;
+    }
+    float r[FT_W];
+    ft_store(v, r);
+    for (int k = 0; k < lanes; ++k) {
+        ft_put(r[k], base + k, out);
+        if (mbase >= 0)
+            ft_put(r[k], mbase + lanes - 1 - k, out);
+    }
+}
+
+/* FT_W consecutive φ_E (the lanes; dimension 0: block of the row) of one (H, φ_L) row of
+ * triples (dimension 1: row r of this batch, triples t = r·n_pe + i_pe, whose setup is row t of
+ * hdr and n_nodes, and t0 + t of the table), over all n_pair (θ_L, θ_V) pairs. Pair data
+ * (host, float64 rounded to float), 8 floats each: θ_L, θ_V, sin and cos of both,
+ * x0 = 2 sin²((θ_L + θ_V)/2) = 1 − cos(θ_L + θ_V), A2 = 2 cos θ_L cos θ_V. A value goes to
+ * cell tri_off + pair_off and, where the mirrors exist (offset ≥ 0), to tri_moff (B → −B)
+ * and pair_moff (T → −T) combined with either: whole vectors, in storage order. */
 __kernel void ft_tabulate_fast(__global const float *pair_f, __global const long *pair_off,
                                __global const long *pair_moff, const int n_pair,
                                __global const long *tri_off, __global const long *tri_moff,
-                               const int t0, __global const float *hdr,
-                               __global const float2 *nodes, __global const int *n_nodes,
-                               const float p0, const float p1,
+                               const int t0, const int n_pe, __global const float *hdr,
+                               __global const float *node_s2, __global const float *node_w,
+                               __global const int *n_nodes, const float p0, const float p1,
                                __global ft_out_t *out_d, __global ft_out_t *out_s)
 {
-    int first = get_global_id(0) * FT_W;
-    int t = get_global_id(1), tg = t0 + t; /* in this batch, in the whole table */
-    if (first >= n_pair)
+    const int pe0 = get_global_id(0) * FT_W, row = get_global_id(1);
+    if (pe0 >= n_pe)
         return;
-    float f[8][FT_W];
+    const int lanes = min(FT_W, n_pe - pe0);
+    const int t_first = row * n_pe + pe0; /* this batch's triple of lane 0 */
+    /* per lane: the triple's header values; the nodes of the lanes' longest list */
+    float jn[FT_W], inv_cl[FT_W], phe[FT_W], inv_den[FT_W], fl[FT_W], seg[2 * FT_N_ARCS + 1][FT_W];
+    int n_k = 0;
     for (int k = 0; k < FT_W; ++k) {
-        int q = min(first + k, n_pair - 1);
-        for (int c = 0; c < 8; ++c)
-            f[c][k] = pair_f[q * 8 + c];
+        int t = t_first + min(k, lanes - 1);
+        __global const float *h = hdr + (long)t * FT_HDR;
+        jn[k] = h[FT_H_JN];
+        inv_cl[k] = h[FT_H_INV_CL];
+        phe[k] = h[FT_H_PHI_E];
+        inv_den[k] = h[FT_H_INV_DEN];
+        fl[k] = h[FT_H_FLOOR];
+        for (int j = 0; j < 2 * FT_N_ARCS; ++j)
+            seg[j][k] = h[FT_H_SEG + j];
+        n_k = max(n_k, n_nodes[t]);
     }
-    ft_f theta_l = ft_load(f[0]), theta_v = ft_load(f[1]);
-    ft_f l_t = ft_load(f[2]), rho_l = ft_load(f[3]);
-    ft_f v_t = ft_load(f[4]), rho_v = ft_load(f[5]);
-    ft_f x0 = ft_load(f[6]), a2 = ft_load(f[7]);
-    __global const float *h = hdr + (long)t * FT_HDR;
-    int n_k = n_nodes[t];
-    __global const float2 *nd = nodes + (long)t * FT_K_MAX;
-    ft_f i_d, i_s = 0.0f;
-#ifdef FT_BANKS
-    /* (2.1), (2.2): the pair alone; the host stores ρ_L^p in the A2 slot */
-    i_d = a2;
-    i_s = select((ft_f)0.0f, ft_powx(x0), x0 < 1.0f);
-#elif FT_SHARED
-    i_d = rho_l * h[FT_H_JN];
+    const ft_f jn_v = ft_load(jn);
+#if FT_BRDF
+    const ft_f inv_cl_v = ft_load(inv_cl);
+#endif
+    const float phi_l = hdr[(long)t_first * FT_HDR + FT_H_PHI_L];
+    __global const float *s2 = node_s2 + ((long)row * FT_K_MAX) * n_pe + pe0;
+    __global const float *wt = node_w + ((long)row * FT_K_MAX) * n_pe + pe0;
+#if FT_SHARED
+    float s_min[FT_K_MAX]; /* node k's smallest s over the lanes */
     for (int k = 0; k < n_k; ++k) {
-        float2 node = nd[k];
-        i_s = ft_fma(ft_powx(ft_fma(a2, node.x, x0)), node.y, i_s);
+        float m = s2[k * n_pe];
+        for (int l = 1; l < lanes; ++l)
+            m = m < s2[k * n_pe + l] ? m : s2[k * n_pe + l];
+        s_min[k] = m;
     }
+#endif
+    const long to = tri_off[t0 + t_first];
+    const long tm = tri_moff[t0 + t_first + lanes - 1];
+
+    for (int q = 0; q < n_pair; ++q) {
+        __global const float *pf = pair_f + 8 * q;
+        const float rho_l = pf[3], x0 = pf[6], a2 = pf[7];
+        ft_f i_d, i_s = 0.0f;
+#ifdef FT_BANKS
+        /* (2.1), (2.2): the pair alone; the host stores ρ_L^p in the A2 slot */
+        i_d = (ft_f)a2;
+        i_s = (ft_f)(x0 < 1.0f ? ft_powx((ft_f)x0) : (ft_f)0.0f);
+#elif FT_SHARED
+        i_d = rho_l * jn_v;
+        /* the nodes are sorted by s = sin²(φ − φ*): stop at the first past every lane's
+         * support s < (1 − x0)/A2 (for x0 ≥ 1, at once) */
+        const float support = (1.0f - x0) / a2;
+        for (int k = 0; k < n_k && s_min[k] < support; ++k)
+            i_s = ft_fma(ft_powx(ft_fma(a2, ft_loadg(s2 + k * n_pe), x0)), ft_loadg(wt + k * n_pe), i_s);
 #if FT_SPEC_COS
-    i_s *= rho_l;
+        i_s *= rho_l;
 #endif
 #else
-    i_d = rho_l * h[FT_H_JN];
-    ft_dirs d;
-    d.theta_l = theta_l;
-    d.theta_v = theta_v;
-    d.phi_l = (ft_f)h[FT_H_PHI_L];
-    d.phi_e = (ft_f)h[FT_H_PHI_E];
-    d.l_t = l_t;
-    d.rho_l = rho_l;
-    d.v_t = v_t;
-    d.rho_v = rho_v;
-    ft_lobe lb = ft_make_lobe(&d, FT_N_REAL);
-    for (int j = 0; j < FT_N_ARCS; ++j)
-        i_s += ft_spec_integral(&lb, &d, (ft_f)h[FT_H_SEG + 2 * j], (ft_f)h[FT_H_SEG + 2 * j + 1]);
-    i_s *= h[FT_H_INV_DEN];
+        i_d = rho_l * jn_v;
+        ft_dirs d;
+        d.theta_l = pf[0];
+        d.theta_v = pf[1];
+        d.phi_l = phi_l;
+        d.phi_e = ft_load(phe);
+        d.l_t = pf[2];
+        d.rho_l = rho_l;
+        d.v_t = pf[4];
+        d.rho_v = pf[5];
+        ft_lobe lb = ft_make_lobe(&d, FT_N_REAL);
+        for (int j = 0; j < FT_N_ARCS; ++j)
+            i_s += ft_spec_integral(&lb, &d, ft_load(seg[2 * j]), ft_load(seg[2 * j + 1]));
+        i_s *= ft_load(inv_den);
 #if FT_N_FLOORS
-    if (h[FT_H_FLOOR] > 0.0f) {
-        ft_f s0 = ft_lobe_at(&lb, -lb.peak) * cos(d.phi_e) * h[FT_H_FLOOR];
+        ft_f s0 = ft_lobe_at(&lb, -lb.peak) * cos(d.phi_e) * ft_load(fl);
 #if FT_SPEC_COS
         s0 *= rho_l * cos(d.phi_l);
 #endif
         i_s += s0;
-    }
 #endif
 #endif
-    /* the stored quantity (ft_entry.h's ft_quantity, with 1/cos φ_L from the triple) */
-    i_d = clamp(i_d, 0.0f, 1.0f);
-    i_s = clamp(i_s, 0.0f, 1.0f);
+        /* the stored quantity (ft_entry.h's ft_quantity, with 1/cos φ_L from the triple) */
+        i_d = ft_vmin(ft_vmax(i_d, 0.0f), 1.0f);
+        i_s = ft_vmin(ft_vmax(i_s, 0.0f), 1.0f);
 #if FT_BRDF
-    ft_f inv = h[FT_H_INV_CL] / rho_l;
-    i_d *= inv;
-    i_s *= inv;
+        ft_f inv = inv_cl_v / rho_l;
+        i_d *= inv;
+        i_s *= inv;
 #endif
-    float rd[FT_W], rs[FT_W];
-    ft_store(i_d, rd);
-    ft_store(i_s, rs);
-    long to = tri_off[tg], tm = tri_moff[tg];
-    for (int k = 0; k < FT_W && first + k < n_pair; ++k) {
-        long po = pair_off[first + k], pm = pair_moff[first + k];
-        ft_put(rd[k], to + po, out_d);
-        ft_put(rs[k], to + po, out_s);
-        if (tm >= 0) {
-            ft_put(rd[k], tm + po, out_d);
-            ft_put(rs[k], tm + po, out_s);
-        }
+        const long po = pair_off[q], pm = pair_moff[q];
+        ft_put_row(i_d, lanes, to + po, tm >= 0 ? tm + po : -1, out_d);
+        ft_put_row(i_s, lanes, to + po, tm >= 0 ? tm + po : -1, out_s);
         if (pm >= 0) {
-            ft_put(rd[k], to + pm, out_d);
-            ft_put(rs[k], to + pm, out_s);
-            if (tm >= 0) {
-                ft_put(rd[k], tm + pm, out_d);
-                ft_put(rs[k], tm + pm, out_s);
-            }
+            ft_put_row(i_d, lanes, to + pm, tm >= 0 ? tm + pm : -1, out_d);
+            ft_put_row(i_s, lanes, to + pm, tm >= 0 ? tm + pm : -1, out_s);
         }
     }
 }

@@ -32,14 +32,14 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
 #define FT_N_ARCS 2
 #define FT_MAX_OCC 4
 
-inline float ft_tile_period(float H, float p0, float p1)
+FT_INLINE float ft_tile_period(float H, float p0, float p1)
 {
     H = clamp(H, 0.0f, FT_SQRT3);
     return 2.0f * sqrt(fmax(0.0f, 4.0f - H * H));
 }
 
 /* arc j (0: low fibre, 1: high fibre): centre, exposed range and occluders, as ft_model */
-inline int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
+FT_INLINE int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
                        float *hi, float *ox, float *oy)
 {
     H = clamp(H, 0.0f, FT_SQRT3);

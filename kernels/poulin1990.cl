@@ -42,12 +42,12 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
 #define FT_N_FLOORS 1
 #define FT_MAX_OCC 2
 
-inline float ft_tile_period(float H, float p0, float p1)
+FT_INLINE float ft_tile_period(float H, float p0, float p1)
 {
     return p0;
 }
 
-inline int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
+FT_INLINE int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
                        float *hi, float *ox, float *oy)
 {
     float top = acos(-p1);
@@ -61,7 +61,7 @@ inline int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy,
 }
 
 /* the floor x ∈ [w, d − w]; empty (x1 ≤ x0) where the cylinders touch it edge to edge */
-inline int ft_tile_floor(int j, float H, float p0, float p1, float *x0, float *x1, float *ox,
+FT_INLINE int ft_tile_floor(int j, float H, float p0, float p1, float *x0, float *x1, float *ox,
                          float *oy)
 {
     float w = sqrt(fmax(0.0f, 1.0f - p1 * p1));
