@@ -18,7 +18,7 @@ under two lighting conditions. This module renders that grid from fibertab's own
 
 The renderer is local: no cast shadows between parts of the torus and no interreflection,
 like the poster's. Rows 2–4 share the fibre geometry (Poulin–Fournier with adjacent cylinders
-resting on the floor is exactly varying topology at H = 0, MODEL.md §5.6), so they agree where
+resting on the floor is exactly varying topology at H = 0, MODEL.md §5.4), so they agree where
 the fibres lie flat, on the outer equator.
 
 References
