@@ -163,20 +163,35 @@ def _sniff(path: Path) -> None:
         raise ForeignFileError(f"'{path}' is not an OpenEXR file")
 
 
+#: EXR storage types other than a scanline image, as the refusal names them
+_STORAGE_NAMES = {"tiledimage": "tiled", "deepscanline": "deep scanline", "deeptile": "deep tiled"}
+
+
 def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The checked JSON document of a table file, without reading its pixels."""
+    """The checked JSON document of a table file, without reading its pixels.
+
+    Refuses, with the messages of docs/FORMAT.md §7, anything but a single-part scanline EXR with
+    the channels diffuse and specular, a valid document and a data window of the layout's size.
+    """
     OpenEXR = _openexr()
     path = Path(path)
     _sniff(path)
     try:
         f = OpenEXR.File(str(path), header_only=True)
+        parts = len(f.parts)
         header = f.header()
     except Exception as exc:
         raise CorruptFileError(f"'{path}' is a damaged OpenEXR file: {exc}") from None
+    if parts != 1:
+        raise CorruptFileError(f"'{path}' has {parts} parts; a table is a single-part file")
+    storage = getattr(header.get("type"), "name", "scanlineimage")
+    if storage != "scanlineimage":
+        raise CorruptFileError(f"'{path}' is a {_STORAGE_NAMES.get(storage, storage)} image; "
+                               "a table is a scanline image")
     if JSON_ATTRIBUTE not in header:
         raise ForeignFileError(
             f"'{path}' is an OpenEXR image but not a fibertab table (it has no '{JSON_ATTRIBUTE}' attribute)")
-    doc = loads(header[JSON_ATTRIBUTE], str(path))
+    doc = loads(header[JSON_ATTRIBUTE], f"'{path}'")
     lo, hi = header["dataWindow"]
     width, height = int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1)
     if (width, height) != (doc["layout"]["width"], doc["layout"]["height"]):
@@ -188,7 +203,11 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     except UnicodeDecodeError:  # a damaged channel list
         raise CorruptFileError(f"'{path}': its channel names are not readable text") from None
     if names != ["diffuse", "specular"]:
-        raise CorruptFileError(f"'{path}': the channels are {names}, not diffuse and specular")
+        raise CorruptFileError(f"'{path}': the channels are {', '.join(names) or 'none'}, not diffuse and specular")
+    for c in header["channels"]:
+        if (c.xSampling, c.ySampling) != (1, 1):
+            raise CorruptFileError(f"'{path}': channel {c.name} is subsampled ({c.xSampling} x {c.ySampling}); "
+                                   "a table stores every pixel")
     return doc
 
 
@@ -204,7 +223,7 @@ def read_table(path: str | os.PathLike[str]) -> TableFile:
         raise CorruptFileError(f"'{path}': its pixels cannot be read (truncated or damaged): {exc}") from None
     shape = (doc["layout"]["height"], doc["layout"]["width"])
     for name, img in chans.items():
-        if img.shape != shape:
+        if img.shape != shape:  # pragma: no cover - the header's data window and sampling are checked
             raise CorruptFileError(f"'{path}': channel {name} is {img.shape}, expected {shape}")
     axes = doc.pop("_axes")
     if math.prod(a.count for a in axes) != shape[0] * shape[1]:  # pragma: no cover - checked in schema

@@ -11,8 +11,11 @@ import platform
 from datetime import datetime, timezone
 from typing import Any
 
+import numpy as np
+
 from fibertab.axes import CANONICAL_ORDER, COLUMN_AXES, HEIGHT_AXIS, ROW_AXES, STORAGE_ORDER, Axis
 from fibertab.errors import CorruptFileError, FormatVersionError, ParameterError
+from fibertab.models.base import SQRT3
 
 FORMAT_NAME = "fibertab"
 FORMAT_VERSION = 1
@@ -23,6 +26,15 @@ MAX_JSON_BYTES = 16 << 20
 MAX_JSON_DEPTH = 16
 #: refuse tables with more cells than this before reading their pixels
 MAX_CELLS = 1 << 34
+#: samples per axis a file may hold (a folded axis may hold 1: it unfolds to 2)
+MIN_AXIS_SAMPLES = 2
+MAX_AXIS_SAMPLES = 1 << 16
+#: the keys every document has (docs/FORMAT.md §3); any other key is informative and ignored
+REQUIRED_KEYS = ("model", "quantity", "pixel_type", "axes", "layout", "channels", "symmetry")
+PIXEL_TYPES = ("float32", "float16")
+#: a folded axis' partner is mirrored with it; its samples must be symmetric about 0 to this
+SYMMETRY_ATOL = 1e-12
+FOLD_PARTNERS = {"phi_l": "phi_e", "theta_l": "theta_v"}
 
 QUANTITY_DEFINITIONS = {
     "intensity": ("I = f_r · (N·L): the cosine-weighted value (what the poster computes); multiply by the "
@@ -108,7 +120,7 @@ def build(spec: Any, device: str, generator_version: str, precision_name: str,
             "note": "a folded axis stores only its samples > 0; loaders apply the rules to unfold it",
         },
         "interpolation": ("multilinear in the axes' own sample values; outside the outermost samples clamp to "
-                          "them (cell-centred angle axes never reach +-pi/2)"),
+                          "them (no angle axis reaches +-pi/2)"),
         "generator": {
             "name": "fibertab",
             "version": generator_version,
@@ -147,6 +159,10 @@ def _depth(text: str) -> int:
     return best
 
 
+def _no_constant(name: str) -> None:
+    raise ValueError(f"{name} is not JSON")
+
+
 def loads(text: Any, where: str) -> dict[str, Any]:
     """Parse and check a table's JSON document; raise a clear error for anything amiss."""
     if isinstance(text, bytes):
@@ -156,12 +172,12 @@ def loads(text: Any, where: str) -> dict[str, Any]:
             raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' header attribute is not UTF-8 text") from None
     if not isinstance(text, str):
         raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' header attribute is not a string")
-    if len(text) > MAX_JSON_BYTES:
+    if len(text) > MAX_JSON_BYTES or len(text.encode("utf-8", "surrogatepass")) > MAX_JSON_BYTES:
         raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document is larger than {MAX_JSON_BYTES} bytes")
     if _depth(text) > MAX_JSON_DEPTH:
         raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document nests deeper than {MAX_JSON_DEPTH} levels")
     try:
-        doc = json.loads(text)
+        doc = json.loads(text, parse_constant=_no_constant)
     except (ValueError, RecursionError) as exc:
         raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document is not valid JSON ({exc})") from None
     return check(doc, where)
@@ -172,61 +188,108 @@ def _need(cond: bool, where: str, what: str) -> None:
         raise CorruptFileError(f"{where}: {what}")
 
 
+def _shown(value: Any) -> str:
+    """A JSON value as it appears in an error message (the C++ loader prints it the same way)."""
+    return json.dumps(value, ensure_ascii=False, separators=(", ", ": "))[:80]
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _integer(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _check_axis(obj: Any, where: str) -> Axis:
+    _need(isinstance(obj, dict) and "name" in obj and "samples" in obj, where, "an axis lacks its name or samples")
+    name = obj["name"]
+    _need(isinstance(name, str) and name in CANONICAL_ORDER, where, f"unknown axis {_shown(name)}")
+    folded = obj.get("folded", False)
+    _need(isinstance(folded, bool), where, f"axis {name}: 'folded' must be true or false")
+    samples = obj["samples"]
+    least = 1 if folded else MIN_AXIS_SAMPLES
+    _need(isinstance(samples, list) and least <= len(samples) <= MAX_AXIS_SAMPLES
+          and all(_number(v) for v in samples), where,
+          f"axis {name}: 'samples' must list {MIN_AXIS_SAMPLES} to {MAX_AXIS_SAMPLES} numbers (a folded axis 1 to "
+          f"{MAX_AXIS_SAMPLES})")
+    _need(_integer(obj.get("count")) and obj["count"] == len(samples), where,
+          f"axis {name}: count does not match its samples")
+    _need(isinstance(obj.get("sampling"), str), where, f"axis {name}: 'sampling' must be a string")
+    domain = obj.get("domain")
+    _need(isinstance(domain, list) and len(domain) == 2 and all(_number(v) for v in domain), where,
+          f"axis {name}: 'domain' must be two numbers")
+    ax = Axis.from_json(obj)
+    _need(bool(np.isfinite(ax.samples).all()), where, f"axis {name} has non-finite samples")
+    _need(bool((ax.samples[1:] > ax.samples[:-1]).all()), where, f"axis {name}: samples must increase")
+    return ax
+
+
 def check(doc: Any, where: str) -> dict[str, Any]:
-    """Validate the structure of a JSON document (not yet against the pixels)."""
+    """Validate a JSON document, key by key, as docs/FORMAT.md §7 lists (not yet against the pixels).
+
+    ``where`` (the quoted file name) starts every message. Returns the document with the parsed
+    axes, in canonical order, under the extra key ``_axes``.
+    """
     _need(isinstance(doc, dict), where, "the fibertab document is not a JSON object")
-    _need(doc.get("format") == FORMAT_NAME, where, f"the document's format is {doc.get('format')!r}, not 'fibertab'")
+    _need(doc.get("format") == FORMAT_NAME, where,
+          f"the document's format is {_shown(doc.get('format'))}, not \"fibertab\"")
     version = doc.get("format_version")
-    if not isinstance(version, int) or isinstance(version, bool):
-        raise CorruptFileError(f"{where}: format_version is missing or not an integer")
+    _need(_integer(version), where, "format_version is missing or not an integer")
     if version != FORMAT_VERSION:
         raise FormatVersionError(
             f"{where}: fibertab format version {version}, but this fibertab reads version {FORMAT_VERSION} only"
             + ("; upgrade fibertab" if version > FORMAT_VERSION else ""))
-    for key in ("model", "quantity", "axes", "layout", "channels", "symmetry"):
+    for key in REQUIRED_KEYS:
         _need(key in doc, where, f"the document has no '{key}'")
-    _need(doc["quantity"] in QUANTITY_DEFINITIONS, where, f"unknown quantity {doc['quantity']!r}")
+    model = doc["model"]
+    _need(isinstance(model, dict) and isinstance(model.get("name"), str) and isinstance(model.get("parameters"), dict),
+          where, "'model' must be an object with a string 'name' and an object 'parameters'")
+    _need(doc["quantity"] in QUANTITY_DEFINITIONS, where,
+          f"quantity must be \"intensity\" or \"brdf\"; got {_shown(doc['quantity'])}")
+    _need(doc["pixel_type"] in PIXEL_TYPES, where,
+          f"pixel_type must be \"float32\" or \"float16\"; got {_shown(doc['pixel_type'])}")
     axes = doc["axes"]
     _need(isinstance(axes, list) and 4 <= len(axes) <= 5, where, "'axes' must list 4 or 5 axes")
-    parsed = []
-    for obj in axes:
-        _need(isinstance(obj, dict) and "name" in obj and "samples" in obj, where, "an axis lacks its name or samples")
-        _need(obj["name"] in CANONICAL_ORDER, where, f"unknown axis {obj['name']!r}")
-        samples = obj["samples"]
-        _need(isinstance(samples, list) and 1 <= len(samples) <= 1 << 16, where,
-              f"axis {obj['name']} has no usable sample list")
-        _need(obj.get("count") == len(samples), where, f"axis {obj['name']}: count does not match its samples")
-        try:
-            ax = Axis.from_json(obj)
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
-            raise CorruptFileError(f"{where}: axis {obj.get('name')!r} is malformed ({exc})") from None
-        _need(bool(all(math.isfinite(v) for v in ax.samples)), where, f"axis {ax.name} has non-finite samples")
-        _need(bool((ax.samples[1:] > ax.samples[:-1]).all()), where, f"axis {ax.name}: samples must increase")
-        parsed.append(ax)
+    parsed = [_check_axis(obj, where) for obj in axes]
     names = [a.name for a in parsed]
     _need(names == [n for n in CANONICAL_ORDER if n in names] and set(names) >= set(CANONICAL_ORDER[:4]),
-          where, f"axes must be {', '.join(CANONICAL_ORDER[:4])} [, H] in that order; got {names}")
+          where, f"axes must be {', '.join(CANONICAL_ORDER[:4])} [, H] in that order; got {', '.join(names)}")
     cells = math.prod(a.count for a in parsed)
     _need(cells <= MAX_CELLS, where, f"the axes describe {cells} cells, more than the {MAX_CELLS} allowed")
+    fixed = doc.get("fixed", {})
+    _need(isinstance(fixed, dict), where, "'fixed' must be an object")
+    if HEIGHT_AXIS in fixed:
+        h = fixed[HEIGHT_AXIS]
+        _need(HEIGHT_AXIS not in names and _number(h) and 0.0 <= h <= SQRT3, where,
+              "fixed H must be a number in [0, √3], in a table without an H axis")
     lay = doc["layout"]
-    _need(isinstance(lay, dict) and isinstance(lay.get("width"), int) and isinstance(lay.get("height"), int),
+    _need(isinstance(lay, dict) and _integer(lay.get("width")) and _integer(lay.get("height")),
           where, "the layout lacks its width and height")
     by_name = {a.name: a.count for a in parsed}
+    order = [n for n in STORAGE_ORDER if n in by_name]
+    _need(lay.get("storage_order") == order, where, f"the layout's storage_order must be {', '.join(order)}")
     rows = [n for n in ROW_AXES if n in by_name]
     _need(lay.get("rows") == rows and lay.get("columns") == list(COLUMN_AXES), where,
-          f"the layout's rows/columns must be {rows} / {list(COLUMN_AXES)}")
+          f"the layout's rows/columns must be {', '.join(rows)} / {', '.join(COLUMN_AXES)}")
     _need(lay["width"] == by_name["phi_l"] * by_name["phi_e"]
           and lay["height"] == math.prod(by_name[n] for n in rows), where,
           "the layout's width x height does not match the axes' sample counts")
     chans = doc["channels"]
     _need(isinstance(chans, list) and [c.get("name") if isinstance(c, dict) else None for c in chans]
           == ["diffuse", "specular"], where, "channels must be 'diffuse' and 'specular'")
-    folded = doc["symmetry"].get("folded", []) if isinstance(doc["symmetry"], dict) else None
-    _need(isinstance(folded, list) and set(folded) <= set(SYMMETRY_RULES), where, "unknown folded axes")
+    sym = doc["symmetry"]
+    folded = sym.get("folded", []) if isinstance(sym, dict) else None
+    _need(isinstance(folded, list) and all(isinstance(f, str) and f in SYMMETRY_RULES for f in folded), where,
+          f"symmetry.folded must list folded axes among {', '.join(SYMMETRY_RULES)}")
     for a in parsed:
         _need(a.folded == (a.name in folded), where, f"axis {a.name}: its 'folded' flag disagrees with 'symmetry'")
         if a.folded:
             _need(bool((a.samples > 0).all()), where, f"folded axis {a.name} must hold positive samples only")
+            partner = FOLD_PARTNERS[a.name]
+            s = parsed[names.index(partner)].samples
+            _need(bool(np.all(np.abs(s + s[::-1]) <= SYMMETRY_ATOL)), where,
+                  f"a table folded in {a.name} needs {partner} samples symmetric about 0")
     doc["_axes"] = parsed  # parsed copies, not serialised
     return doc
 

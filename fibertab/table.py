@@ -33,6 +33,8 @@ CHANNELS = ("diffuse", "specular")
 #: refuse to load tables with more cells than this (unfolded), before reading any pixel: two
 #: float32 channels of 2**28 cells take 2 GiB. ``load(..., max_cells=...)`` raises or lowers it.
 MAX_LOAD_CELLS = 1 << 28
+#: a 4-D table accepts a lookup's H within this of its fixed height (the 32-bit header mirror is)
+FIXED_HEIGHT_ATOL = 1e-6
 #: lookups are evaluated this many points at a time (bounds the temporaries, keeps them in cache)
 LOOKUP_BLOCK = 1 << 16
 
@@ -210,6 +212,8 @@ class Table:
         return self.data[..., CHANNELS.index(name)]
 
     def _heights(self, H: ArrayLike | None, topology: ArrayLike | None) -> NDArray[np.float64] | None:
+        # the rules of docs/FORMAT.md §6 ("The height"): 5-D tables need H; a 4-D table takes none,
+        # or its own fixed height (to FIXED_HEIGHT_ATOL); topology maps need an H axis
         if self.has_height:
             if H is None:
                 raise ParameterError("this table has an H axis: pass H (a height in [0, √3], or an array)")
@@ -217,8 +221,11 @@ class Table:
             return H if topology is None else effective_height(H, topology)
         if topology is not None:
             raise ParameterError("a topology map perturbs H, but this 4-D table has no H axis")
-        if H is not None and self.fixed_height is not None and not np.allclose(H, self.fixed_height):
-            raise ParameterError(f"this 4-D table holds H = {self.fixed_height} only; got H = {H}")
+        if H is not None:
+            if self.fixed_height is None:
+                raise ParameterError(f"this 4-D table ({self.model}) has no height H; pass no H")
+            if not np.all(np.abs(np.asarray(H, dtype=np.float64) - self.fixed_height) <= FIXED_HEIGHT_ATOL):
+                raise ParameterError(f"this 4-D table holds H = {self.fixed_height} only; got H = {H}")
         return None
 
     def eval_angles(self, theta_l: ArrayLike, phi_l: ArrayLike, theta_v: ArrayLike, phi_e: ArrayLike,

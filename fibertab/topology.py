@@ -38,7 +38,18 @@ def map_offset(b: ArrayLike) -> NDArray[np.float64]:
 
 
 def effective_height(H_math: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
-    """H_eff = clamp(H_math + m(b), 0, √3): the height a topology map gives (clamped, not wrapped)."""
+    """H_eff = clamp(H_math + m(b), 0, √3): the height a topology map gives (clamped, not wrapped).
+
+    ``H_math`` is the mathematical height of the surface at the point (what the lookup would use
+    without a map); ``b`` the map's texel there, which must lie in [0, 1] (NaN included, anything
+    else is refused rather than clamped: it is a map that was not normalised).
+    """
+    b = np.asarray(b, dtype=np.float64)
+    bad = ~((b >= 0.0) & (b <= 1.0))
+    if bad.any():
+        first = b[bad].flat[0]
+        raise ParameterError(f"topology-map texels b must lie in [0, 1] (MODEL.md §6.1); got {first} "
+                             f"({int(bad.sum())} of {b.size} outside)")
     return np.clip(np.asarray(H_math, dtype=np.float64) + map_offset(b), 0.0, SQRT3)
 
 
