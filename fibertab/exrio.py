@@ -170,7 +170,7 @@ _STORAGE_NAMES = {"tiledimage": "tiled", "deepscanline": "deep scanline", "deept
 def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The checked JSON document of a table file, without reading its pixels.
 
-    Refuses, with the messages of docs/FORMAT.md §7, anything but a single-part scanline EXR with
+    Refuses, with the messages of docs/FORMAT.md §10, anything but a single-part scanline EXR with
     the channels diffuse and specular, a valid document and a data window of the layout's size.
     """
     OpenEXR = _openexr()
@@ -180,6 +180,8 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
         f = OpenEXR.File(str(path), header_only=True)
         parts = len(f.parts)
         header = f.header()
+    except UnicodeDecodeError:  # an attribute's or a channel's name or a string attribute
+        raise CorruptFileError(f"'{path}': its header holds text that is not UTF-8") from None
     except Exception as exc:
         raise CorruptFileError(f"'{path}' is a damaged OpenEXR file: {exc}") from None
     if parts != 1:
@@ -198,10 +200,7 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise CorruptFileError(
             f"'{path}': the image is {width} x {height} pixels but its axes describe "
             f"{doc['layout']['width']} x {doc['layout']['height']}")
-    try:
-        names = sorted(c.name for c in header["channels"])
-    except UnicodeDecodeError:  # a damaged channel list
-        raise CorruptFileError(f"'{path}': its channel names are not readable text") from None
+    names = sorted(c.name for c in header["channels"])
     if names != ["diffuse", "specular"]:
         raise CorruptFileError(f"'{path}': the channels are {', '.join(names) or 'none'}, not diffuse and specular")
     for c in header["channels"]:

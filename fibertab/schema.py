@@ -29,7 +29,7 @@ MAX_CELLS = 1 << 34
 #: samples per axis a file may hold (a folded axis may hold 1: it unfolds to 2)
 MIN_AXIS_SAMPLES = 2
 MAX_AXIS_SAMPLES = 1 << 16
-#: the keys every document has (docs/FORMAT.md §3); any other key is informative and ignored
+#: the keys every document has (docs/FORMAT.md §5); any other key is informative and ignored
 REQUIRED_KEYS = ("model", "quantity", "pixel_type", "axes", "layout", "channels", "symmetry")
 PIXEL_TYPES = ("float32", "float16")
 #: a folded axis' partner is mirrored with it; its samples must be symmetric about 0 to this
@@ -37,10 +37,12 @@ SYMMETRY_ATOL = 1e-12
 FOLD_PARTNERS = {"phi_l": "phi_e", "theta_l": "theta_v"}
 
 QUANTITY_DEFINITIONS = {
-    "intensity": ("I = f_r · (N·L): the cosine-weighted value (what the poster computes); multiply by the "
-                  "light's radiance and the colours k_d, k_s. Lies in [0, 1]."),
-    "brdf": ("f = I / (N·L) with N·L = cos θ_L cos φ_L: the BRDF without the factor k_d/π resp. k_s "
-             "(MODEL.md §7: f_r = k_d/π · diffuse + k_s · specular)."),
+    "intensity": ("I = f_r · (N·L) for unit colours, the cosine-weighted value the poster computes: diffuse = I_d, "
+                  "specular = I_s, in [0, 1], with no factor 1/pi; the renderer applies the light and the colours "
+                  "k_d, k_s (docs/FORMAT.md §2)."),
+    "brdf": ("f = I / (N·L) with N·L = cos θ_L cos φ_L: diffuse = I_d / (N·L), specular = I_s / (N·L), the "
+             "intensity table's numbers divided by N·L, with no factor 1/pi (MODEL.md §7: "
+             "f_r = k_d/π · diffuse + k_s · specular for an albedo k_d)."),
 }
 
 CHANNEL_DEFINITIONS = {
@@ -58,9 +60,11 @@ FRAME = {
 }
 
 SYMMETRY_RULES = {
-    "phi_l": "for phi_l < 0 look up (phi_l, phi_e) -> (-phi_l, -phi_e)  [B -> -B mirror]",
-    "theta_l": "for theta_l < 0 look up (theta_l, theta_v) -> (-theta_l, -theta_v)  [T -> -T reversal]",
+    "phi_l": "f(theta_l, -phi_l, theta_v, -phi_e) = f(theta_l, phi_l, theta_v, phi_e)  [B -> -B mirror]",
+    "theta_l": "f(-theta_l, phi_l, -theta_v, phi_e) = f(theta_l, phi_l, theta_v, phi_e)  [T -> -T reversal]",
 }
+SYMMETRY_NOTE = ("a folded axis stores only its samples > 0; a loader unfolds the table (the samples mirrored, "
+                 "the values by the rules) and locates lookups in the unfolded axes")
 
 
 def layout(axes: dict[str, Axis], width: int, height: int) -> dict[str, Any]:
@@ -117,7 +121,7 @@ def build(spec: Any, device: str, generator_version: str, precision_name: str,
         "symmetry": {
             "folded": list(spec.folded),
             "rules": {n: SYMMETRY_RULES[n] for n in spec.folded},
-            "note": "a folded axis stores only its samples > 0; loaders apply the rules to unfold it",
+            "note": SYMMETRY_NOTE,
         },
         "interpolation": ("multilinear in the axes' own sample values; outside the outermost samples clamp to "
                           "them (no angle axis reaches +-pi/2)"),
@@ -165,11 +169,6 @@ def _no_constant(name: str) -> None:
 
 def loads(text: Any, where: str) -> dict[str, Any]:
     """Parse and check a table's JSON document; raise a clear error for anything amiss."""
-    if isinstance(text, bytes):
-        try:
-            text = text.decode("utf-8")
-        except UnicodeDecodeError:
-            raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' header attribute is not UTF-8 text") from None
     if not isinstance(text, str):
         raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' header attribute is not a string")
     if len(text) > MAX_JSON_BYTES or len(text.encode("utf-8", "surrogatepass")) > MAX_JSON_BYTES:
@@ -226,7 +225,7 @@ def _check_axis(obj: Any, where: str) -> Axis:
 
 
 def check(doc: Any, where: str) -> dict[str, Any]:
-    """Validate a JSON document, key by key, as docs/FORMAT.md §7 lists (not yet against the pixels).
+    """Validate a JSON document, key by key, as docs/FORMAT.md §10 lists (not yet against the pixels).
 
     ``where`` (the quoted file name) starts every message. Returns the document with the parsed
     axes, in canonical order, under the extra key ``_axes``.

@@ -212,7 +212,7 @@ class Table:
         return self.data[..., CHANNELS.index(name)]
 
     def _heights(self, H: ArrayLike | None, topology: ArrayLike | None) -> NDArray[np.float64] | None:
-        # the rules of docs/FORMAT.md §6 ("The height"): 5-D tables need H; a 4-D table takes none,
+        # the rules of docs/FORMAT.md §9 ("The height"): 5-D tables need H; a 4-D table takes none,
         # or its own fixed height (to FIXED_HEIGHT_ATOL); topology maps need an H axis
         if self.has_height:
             if H is None:
