@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import platform
+import sys
 from datetime import datetime, timezone
 from typing import Any
 
@@ -167,6 +168,20 @@ def _no_constant(name: str) -> None:
     raise ValueError(f"{name} is not JSON")
 
 
+def _finite_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise ValueError(f"number overflow parsing '{text}'")
+    return v
+
+
+def _finite_int(text: str) -> int:
+    v = int(text)
+    if abs(v) > sys.float_info.max:  # every number must be a finite float64
+        raise ValueError(f"number overflow parsing '{text[:40]}'")
+    return v
+
+
 def loads(text: Any, where: str) -> dict[str, Any]:
     """Parse and check a table's JSON document; raise a clear error for anything amiss."""
     if not isinstance(text, str):
@@ -176,7 +191,7 @@ def loads(text: Any, where: str) -> dict[str, Any]:
     if _depth(text) > MAX_JSON_DEPTH:
         raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document nests deeper than {MAX_JSON_DEPTH} levels")
     try:
-        doc = json.loads(text, parse_constant=_no_constant)
+        doc = json.loads(text, parse_constant=_no_constant, parse_float=_finite_float, parse_int=_finite_int)
     except (ValueError, RecursionError) as exc:
         raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document is not valid JSON ({exc})") from None
     return check(doc, where)
@@ -218,8 +233,7 @@ def _check_axis(obj: Any, where: str) -> Axis:
     domain = obj.get("domain")
     _need(isinstance(domain, list) and len(domain) == 2 and all(_number(v) for v in domain), where,
           f"axis {name}: 'domain' must be two numbers")
-    ax = Axis.from_json(obj)
-    _need(bool(np.isfinite(ax.samples).all()), where, f"axis {name} has non-finite samples")
+    ax = Axis.from_json(obj)  # every JSON number is finite (loads refuses overflows)
     _need(bool((ax.samples[1:] > ax.samples[:-1]).all()), where, f"axis {name}: samples must increase")
     return ax
 
@@ -244,9 +258,9 @@ def check(doc: Any, where: str) -> dict[str, Any]:
     model = doc["model"]
     _need(isinstance(model, dict) and isinstance(model.get("name"), str) and isinstance(model.get("parameters"), dict),
           where, "'model' must be an object with a string 'name' and an object 'parameters'")
-    _need(doc["quantity"] in QUANTITY_DEFINITIONS, where,
+    _need(isinstance(doc["quantity"], str) and doc["quantity"] in QUANTITY_DEFINITIONS, where,
           f"quantity must be \"intensity\" or \"brdf\"; got {_shown(doc['quantity'])}")
-    _need(doc["pixel_type"] in PIXEL_TYPES, where,
+    _need(isinstance(doc["pixel_type"], str) and doc["pixel_type"] in PIXEL_TYPES, where,
           f"pixel_type must be \"float32\" or \"float16\"; got {_shown(doc['pixel_type'])}")
     axes = doc["axes"]
     _need(isinstance(axes, list) and 4 <= len(axes) <= 5, where, "'axes' must list 4 or 5 axes")

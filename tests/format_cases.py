@@ -201,13 +201,6 @@ def _set(*keys: Any, value: Any = None, delete: bool = False) -> Callable[[dict[
     return change
 
 
-def _non_finite(src: Source, folder: Path) -> tuple[Path, None]:
-    doc = src.doc()
-    doc["axes"][1]["samples"][-1] = 12345.5  # becomes 1e999, which JSON parsers read as infinity
-    text = json.dumps(doc).replace("12345.5", "1e999")
-    return with_doc(src, folder, "case", None, text=text), None
-
-
 def _too_many_cells(doc: dict[str, Any]) -> None:
     for k in (0, 1):
         doc["axes"][k]["samples"] = np.linspace(-1.5, 1.5, 1 << 16).tolist()
@@ -316,30 +309,29 @@ CASES: dict[str, Callable[[Source, Path], tuple[Path, int | None]]] = {
     "R27": edit(_set("axes", 0, "count", value=11)),
     "R28": edit(_set("axes", 0, "sampling", value=3)),
     "R29": edit(_set("axes", 0, "domain", value=[-1.5])),
-    "R30": _non_finite,
-    "R31": edit(lambda d: d["axes"][2]["samples"].reverse()),
-    "R32": edit(lambda d: d["axes"].insert(0, d["axes"].pop(1))),
-    "R33": edit(_too_many_cells),
-    "R34": edit(_set("fixed", value=[0.8])),
-    "R35": edit(_set("fixed", value={"H": 0.8})),
-    "R36": edit(_set("layout", "width", value=float(144))),
-    "R37": edit(_set("layout", "storage_order", value=["theta_l", "theta_v", "H", "phi_l", "phi_e"])),
-    "R38": edit(_set("layout", "columns", value=["phi_e", "phi_l"])),
-    "R39": edit(lambda d: d["layout"].update(width=d["layout"]["width"] * 2, height=d["layout"]["height"] // 2)),
-    "R40": edit(lambda d: d["channels"].reverse()),
-    "R41": edit(_set("symmetry", "folded", value=["H"])),
-    "R42": edit(_set("axes", 1, "folded", value=False), folded=True),
-    "R43": edit(lambda d: d["axes"][1]["samples"].__setitem__(0, 0.0), folded=True),
-    "R44": edit(_unsymmetric_partner, folded=True),
-    "R45": _image_size,
-    "R46": _other_channels,
-    "R47": _subsampled,
-    "R48": _max_cells,
-    "R49": None,  # type: ignore[dict-item]  # the machine's memory: only the Python test fakes it
-    "R50": _pixels_truncated,
-    "R51": _uint_pixels,
-    "R52": _half_pixels,
-    "R53": _nan_pixel,
+    "R30": edit(lambda d: d["axes"][2]["samples"].reverse()),
+    "R31": edit(lambda d: d["axes"].insert(0, d["axes"].pop(1))),
+    "R32": edit(_too_many_cells),
+    "R33": edit(_set("fixed", value=[0.8])),
+    "R34": edit(_set("fixed", value={"H": 0.8})),
+    "R35": edit(_set("layout", "width", value=float(144))),
+    "R36": edit(_set("layout", "storage_order", value=["theta_l", "theta_v", "H", "phi_l", "phi_e"])),
+    "R37": edit(_set("layout", "columns", value=["phi_e", "phi_l"])),
+    "R38": edit(lambda d: d["layout"].update(width=d["layout"]["width"] * 2, height=d["layout"]["height"] // 2)),
+    "R39": edit(lambda d: d["channels"].reverse()),
+    "R40": edit(_set("symmetry", "folded", value=["H"])),
+    "R41": edit(_set("axes", 1, "folded", value=False), folded=True),
+    "R42": edit(lambda d: d["axes"][1]["samples"].__setitem__(0, 0.0), folded=True),
+    "R43": edit(_unsymmetric_partner, folded=True),
+    "R44": _image_size,
+    "R45": _other_channels,
+    "R46": _subsampled,
+    "R47": _max_cells,
+    "R48": None,  # type: ignore[dict-item]  # the machine's memory: only the Python test fakes it
+    "R49": _pixels_truncated,
+    "R50": _uint_pixels,
+    "R51": _half_pixels,
+    "R52": _nan_pixel,
 }
 
 

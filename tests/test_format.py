@@ -53,18 +53,23 @@ def test_python_loader_refuses_with_the_documented_message(rid, source, tmp_path
 
 
 def test_refuses_tables_larger_than_half_the_memory(source, tmp_path, monkeypatch):
-    row = refusals()["R49"]
+    row = refusals()["R48"]
     monkeypatch.setattr(table_module, "_memory_bytes", lambda: 1 << 20)  # a 1 MiB machine
     exc = _refused(source.path)
     assert type(exc).__name__ == row.error and row.pattern(source.path).match(str(exc)), str(exc)
 
 
-def test_json_is_strict(source, tmp_path):
-    """NaN and Infinity are not JSON (RFC 8259): refused as R13, as the C++ parser does."""
-    text = json.dumps(source.doc()).replace('"format_version": 1', '"format_version": 1, "x": NaN')
-    assert "NaN" in text
-    exc = _refused(with_doc(source, tmp_path, "nan", None, text=text))
-    assert refusals()["R13"].pattern(tmp_path / "nan.exr").match(str(exc)) and "NaN" in str(exc)
+@pytest.mark.parametrize("bad,why", [("NaN", "NaN"), ("-Infinity", "Infinity"), ("1e999", "overflow"),
+                                     ("1" + "0" * 400, "overflow")])
+def test_json_is_strict(bad, why, source, tmp_path):
+    """NaN, Infinity and numbers beyond float64 are not (portable) JSON: refused as R13, as the C++
+    parser refuses them, so that every number in a document is finite."""
+    doc = source.doc()
+    doc["axes"][1]["samples"][-1] = 12345.5
+    text = json.dumps(doc).replace("12345.5", bad)
+    assert bad in text
+    exc = _refused(with_doc(source, tmp_path, "strict", None, text=text))
+    assert refusals()["R13"].pattern(tmp_path / "strict.exr").match(str(exc)) and why in str(exc), str(exc)
 
 
 def _drop(doc, where, key):
@@ -80,8 +85,8 @@ REQUIRED = {
                  "axes": "R18", "layout": "R18", "channels": "R18", "symmetry": "R18"}),
     "model": (("model",), {"name": "R19", "parameters": "R19"}),
     "axis": (("axes", 0), {"name": "R23", "samples": "R23", "count": "R27", "sampling": "R28", "domain": "R29"}),
-    "layout": (("layout",), {"width": "R36", "height": "R36", "storage_order": "R37", "rows": "R38",
-                             "columns": "R38"}),
+    "layout": (("layout",), {"width": "R35", "height": "R35", "storage_order": "R36", "rows": "R37",
+                             "columns": "R37"}),
 }
 
 

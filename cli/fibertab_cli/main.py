@@ -87,8 +87,8 @@ class _Terminated(BaseException):
               help="Samples of H on [0, √3], both ends included (hast2006)  [default: 23].")
 @click.option("-H", "--height", type=float, help="Fix H in [0, √3]: a 4-D table (hast2006).")
 @click.option("--sampling", type=click.Choice(["adapted", "uniform"]), default="adapted", show_default=True,
-              help="adapted: θ evenly to 0.001 rad of the poles, φ at Chebyshev points (dense towards the "
-                   "horizon); uniform: cell centres on every angle axis.")
+              help="adapted: θ evenly to 0.001 rad of the poles (at cell centres for --quantity brdf), φ at "
+                   "Chebyshev points (dense towards the horizon); uniform: cell centres on every angle axis.")
 @click.option("--quantity", type=click.Choice(["intensity", "brdf"]), default="intensity", show_default=True,
               help="intensity: I = f·cos θ_i (in [0, 1]); brdf: f = I / (N·L).")
 @click.option("--precision", type=click.Choice(["float", "half"]), default="float", show_default=True,
