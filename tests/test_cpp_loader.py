@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,8 +32,7 @@ def _compile(source, out):
     flags = subprocess.run(["pkg-config", "--cflags", "--libs", "OpenEXR"], capture_output=True, text=True)
     if flags.returncode != 0:
         pytest.skip("OpenEXR's C++ headers are not installed (Debian: libopenexr-dev)")
-    if not any((p / "nlohmann" / "json.hpp").exists() for p in map(__import__("pathlib").Path,
-                                                                     ("/usr/include", "/usr/local/include"))):
+    if not any((Path(p) / "nlohmann" / "json.hpp").exists() for p in ("/usr/include", "/usr/local/include")):
         pytest.skip("nlohmann's JSON header is not installed (Debian: nlohmann-json3-dev)")
     cmd = ["g++", "-std=c++17", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", f"-I{HEADER.parent}",
            str(source), "-o", str(out), *flags.stdout.split()]

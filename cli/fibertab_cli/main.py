@@ -107,8 +107,8 @@ def export(model: str, output: Path, exponent: float | None, lobe: str | None, s
            precision: str, fold: bool, device: str | None, chunk: int, force: bool, quiet: bool) -> None:
     """Tabulate MODEL (default hast2006) into the EXR table OUTPUT.
 
-    The table samples θ_L, θ_V (equally spaced) and φ_L, φ_E (Chebyshev points, dense towards
-    the horizon) in (−90°, 90°) and, for hast2006, the
+    The table samples θ_L, θ_V (equally spaced; at cell centres for --quantity brdf) and φ_L, φ_E
+    (Chebyshev points, dense towards the horizon) in (−90°, 90°) and, for hast2006, the
     height H (nodes of [0, √3]); its header describes it completely (see `fibertab info`).
     The written path is printed on stdout.
     """
