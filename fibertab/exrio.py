@@ -17,7 +17,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 from numpy.typing import NDArray
@@ -123,6 +123,24 @@ def atomic_path(path: Path, overwrite: bool) -> Iterator[Path]:
             tmp.unlink()
 
 
+COMPRESSIONS = ("zip", "none", "piz")
+
+
+def table_header(spec: Any, device: str, compression: str = "zip") -> dict[str, Any]:
+    """The EXR header of a table of ``spec`` tabulated on ``device``: the JSON document and its
+    typed mirrors (one function, so that every writer produces the same header)."""
+    OpenEXR = _openexr()
+    if compression not in COMPRESSIONS:
+        raise TableFileError(f"unknown compression {compression!r}; choose one of: {', '.join(COMPRESSIONS)}")
+    height, width = spec.image_shape
+    doc = build(spec, device, __version__, spec.precision, width, height)
+    comp = {"zip": OpenEXR.ZIP_COMPRESSION, "none": OpenEXR.NO_COMPRESSION,
+            "piz": OpenEXR.PIZ_COMPRESSION}[compression]
+    header = {"compression": comp, "type": OpenEXR.scanlineimage, JSON_ATTRIBUTE: dumps(doc)}
+    header.update(typed_attributes(doc))
+    return header
+
+
 def write_table(path: str | os.PathLike[str], tab: Any, *, overwrite: bool = False,
                 compression: str = "zip") -> Path:
     """Write a :class:`~fibertab.tabulate.Tabulated` table to ``path`` atomically."""
@@ -130,11 +148,7 @@ def write_table(path: str | os.PathLike[str], tab: Any, *, overwrite: bool = Fal
     path = check_writable(path, overwrite)
     spec = tab.spec
     height, width = spec.image_shape
-    doc = build(spec, tab.device, __version__, spec.precision, width, height)
-    comp = {"zip": OpenEXR.ZIP_COMPRESSION, "none": OpenEXR.NO_COMPRESSION,
-            "piz": OpenEXR.PIZ_COMPRESSION}[compression]
-    header = {"compression": comp, "type": OpenEXR.scanlineimage, JSON_ATTRIBUTE: dumps(doc)}
-    header.update(typed_attributes(doc))
+    header = table_header(spec, tab.device, compression)
     channels = {}
     for name in spec.channels:
         img = np.ascontiguousarray(tab.channels[name]).reshape(height, width)
@@ -147,6 +161,77 @@ def write_table(path: str | os.PathLike[str], tab: Any, *, overwrite: bool = Fal
         except Exception as exc:  # OpenEXR's own errors are plain RuntimeErrors
             raise TableFileError(f"writing '{path}' failed: {exc}") from None
     return path
+
+
+def _scanline_header(header: dict[str, Any], spec: Any) -> dict[str, Any]:
+    """:func:`table_header` in the form of OpenEXR's scanline-by-scanline writer (``OutputFile``):
+    bytes for strings and Imath types; the file it writes is byte for byte the one of
+    :func:`write_table` (tests/test_sweep.py checks this)."""
+    import Imath
+    OpenEXR = _openexr()
+
+    height, width = spec.image_shape
+    out = OpenEXR.Header(width, height)
+    kind = Imath.PixelType.HALF if spec.precision == "half" else Imath.PixelType.FLOAT
+    out["channels"] = {c: Imath.Channel(Imath.PixelType(kind)) for c in spec.channels}
+    comp = {OpenEXR.ZIP_COMPRESSION: Imath.Compression.ZIP_COMPRESSION,
+            OpenEXR.NO_COMPRESSION: Imath.Compression.NO_COMPRESSION,
+            OpenEXR.PIZ_COMPRESSION: Imath.Compression.PIZ_COMPRESSION}[header["compression"]]
+    out["compression"] = Imath.Compression(comp)
+    out["type"] = b"scanlineimage"
+    for k, v in header.items():
+        if k not in ("compression", "type"):
+            out[k] = v.encode("utf-8") if isinstance(v, str) else v
+    return out
+
+
+@contextlib.contextmanager
+def stream_table(path: str | os.PathLike[str], spec: Any, device: str, *, overwrite: bool = False,
+                 compression: str = "zip") -> Iterator[Callable[[dict[str, NDArray]], None]]:
+    """Write a table of ``spec`` in storage order, a block of rows at a time, atomically.
+
+    The block yields ``write(channels)``: each call appends the next rows (``channels`` maps
+    each channel to an array of whole image rows, ``k × width``); only the block passed in is
+    held in memory. When the block ends every row must have been written, else nothing is left
+    under ``path``. The file is byte for byte what :func:`write_table` writes for the same
+    spec, device and values (the same header from :func:`table_header`).
+    """
+    OpenEXR = _openexr()
+    if not hasattr(OpenEXR, "OutputFile"):  # pragma: no cover - depends on the OpenEXR release
+        raise TableFileError("this OpenEXR module has no scanline writer (OutputFile); "
+                             "writing a table in slabs needs OpenEXR 3.x with it")
+    path = check_writable(path, overwrite)
+    height, width = spec.image_shape
+    header = _scanline_header(table_header(spec, device, compression), spec)
+    with atomic_path(path, overwrite) as tmp:
+        out = OpenEXR.OutputFile(str(tmp), header)
+        done = 0
+
+        def write(channels: dict[str, NDArray]) -> None:
+            nonlocal done
+            rows = {c: np.ascontiguousarray(channels[c], dtype=spec.dtype).reshape(-1, width)
+                    for c in spec.channels}
+            n = {r.shape[0] for r in rows.values()}
+            if len(n) != 1:
+                raise TableFileError(f"writing '{path}': the channels hold different numbers of rows")
+            k = n.pop()
+            if done + k > height:
+                raise TableFileError(f"writing '{path}': {done + k} rows given for an image of {height}")
+            try:
+                out.writePixels({c: r.tobytes() for c, r in rows.items()}, k)
+            except Exception as exc:
+                raise TableFileError(f"writing '{path}' failed: {exc}") from None
+            done += k
+
+        try:
+            yield write
+        except BaseException:
+            with contextlib.suppress(Exception):
+                out.close()
+            raise
+        out.close()
+        if done != height:
+            raise TableFileError(f"writing '{path}': {done} of its {height} rows were written")
 
 
 def _sniff(path: Path) -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 from datetime import datetime, timezone
 from typing import Any
@@ -79,6 +80,20 @@ def _horner(names: list[str]) -> list[str]:
     return terms
 
 
+def created() -> datetime:
+    """When a table is written: now, or ``SOURCE_DATE_EPOCH`` (seconds since 1970, UTC) where that
+    is set, the reproducible-builds convention; with it two writes of the same table (an export
+    and a sweep, say) are byte for byte the same file. It is the only field of a table that
+    changes from one write of the same spec on the same device to the next."""
+    raw = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    if not raw:
+        return datetime.now(timezone.utc)
+    try:
+        return datetime.fromtimestamp(int(raw), timezone.utc)
+    except (ValueError, OverflowError, OSError):
+        raise ParameterError(f"SOURCE_DATE_EPOCH must be a whole number of seconds since 1970; got {raw!r}") from None
+
+
 def build(spec: Any, device: str, generator_version: str, precision_name: str,
           width: int, height: int) -> dict[str, Any]:
     """The JSON document for a tabulated :class:`~fibertab.tabulate.TableSpec`."""
@@ -114,7 +129,7 @@ def build(spec: Any, device: str, generator_version: str, precision_name: str,
             "version": generator_version,
             "device": device,
             "python": platform.python_version(),
-            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "created": created().isoformat(timespec="seconds"),
         },
     }
     return doc
