@@ -44,3 +44,11 @@ class CorruptFileError(TableFileError):
 
 class FormatVersionError(TableFileError):
     """A fibertab table written in a format version this library does not know."""
+
+
+class PlanError(ParameterError):
+    """A sweep plan that cannot be read: bad TOML, an unknown key, a value list that is empty."""
+
+
+class SweepError(FibertabError, RuntimeError):
+    """A sweep that cannot run: no scheduler at the address, no workers, an output folder in use."""
