@@ -43,6 +43,14 @@ in a child process; its peak resident memory against the size of the output.""")
     ("Lookups in a loaded table",
      ["bench_lookup.py"],
      "Vectorised multilinear lookups of `Table.eval` per second."),
+    ("Sweeps on Dask",
+     ["bench_sweep.py"],
+     """`fibertab sweep` throughput (tables/s, cells/s) on an embedded Dask `LocalCluster` of 1 and 2
+single-threaded workers on this machine, after a warm-up run, against the same tables exported
+one after the other in one process and by a new `fibertab export` process each (what a shell
+loop pays). Each worker's PoCL already uses every core, so a second worker on the same cores
+overlaps one table's compression and writing with another's kernel, no more; more machines or
+devices are what a sweep scales with."""),
 ]
 
 

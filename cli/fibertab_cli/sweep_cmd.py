@@ -149,6 +149,8 @@ def command(plan: Path | None, output: Path, items: tuple[str, ...], scheduler: 
         raise _fail(exc) from None
     if output.exists() and not output.is_dir():
         raise click.UsageError(f"'{output}' is not a folder")
+    if scheduler and workers:
+        raise click.UsageError("--workers sizes the embedded cluster; with --scheduler, start `dask worker`s instead")
 
     statuses = sw.survey(jobs, output)
     todo = [s for s in statuses if s.state in ("todo", "redo")]
