@@ -229,6 +229,28 @@ def test_slab_ranges_cover_h_in_order():
     assert sw.slab_ranges(four_d, 1) == [(0, 1)]
 
 
+def test_a_retried_task_takes_the_file_its_lost_attempt_wrote(tmp_path, monkeypatch):
+    """run_table's reuse: a file of this very table already in the folder (written by an attempt
+    whose worker died before its result reached the client) is taken, not recomputed; a file of
+    another table under the name is recomputed."""
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", EPOCH)
+    (tmp_path / "probe").write_text("")
+    job, other = sw.plan_jobs([{"resolution": 4, "heights": 3, "exponent": e} for e in (10, 30)])
+    first = sw.run_table(job.name, job.spec, str(tmp_path), "probe", None, 1 << 20, False)
+    assert first["status"] == "ok" and not first.get("reused")
+    stamp = (tmp_path / job.name).stat().st_mtime_ns
+    again = sw.run_table(job.name, job.spec, str(tmp_path), "probe", None, 1 << 20, True)
+    assert again["reused"] and again["sha256"] == first["sha256"]
+    assert (tmp_path / job.name).stat().st_mtime_ns == stamp
+    sw.run_table(other.name, other.spec, str(tmp_path), "probe", None, 1 << 20, False)
+    (tmp_path / other.name).replace(tmp_path / job.name)  # the wrong table under the name
+    fixed = sw.run_table(job.name, job.spec, str(tmp_path), "probe", None, 1 << 20, True)
+    assert not fixed.get("reused") and fixed["sha256"] == first["sha256"]
+    # without the probe the worker does not write: the row carries the arrays
+    row = sw.run_table(other.name, other.spec, str(tmp_path), "no-such-probe", None, 1 << 20, True)
+    assert row["written_by"] == "client" and set(row["channels"]) == {"diffuse", "specular"}
+
+
 def test_dry_run_lists_tables_and_size(run, tmp_path):
     res = run("sweep", "-o", tmp_path / "out", "-p", "exponent=10,20,40", "-p", "lobe=phong,blinn", *TINY,
               "-p", "fold=false", "--dry-run")
@@ -250,6 +272,19 @@ def test_plan_errors_are_usage_errors(run, tmp_path):
     assert res.exit_code == 2 and "not valid TOML" in res.output
     res = run("sweep", "-o", tmp_path / "out")
     assert res.exit_code == 2 and "give a PLAN" in res.output
+
+
+def test_unreachable_scheduler_is_a_clear_error(run, tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    res = run("sweep", "-o", tmp_path / "out", *TINY, "--scheduler", f"tcp://127.0.0.1:{port}",
+              "--connect-timeout", 1)
+    assert res.exit_code == 1
+    assert f"Error: cannot reach the Dask scheduler at tcp://127.0.0.1:{port}" in res.output
+    assert not (tmp_path / "out").exists()
 
 
 # ---------------------------------------------------------------- on the cluster
@@ -374,6 +409,7 @@ def test_slab_split_table_equals_the_single_machine_table(run, two_workers, tmp_
     assert res.exit_code == 0, res.output
     (row,) = manifest_lines(tmp_path / "slabs")
     assert row["status"] == "ok" and row["slabs"] == 4 and row["written_by"] == "client"
+    assert len(row["workers"]) == 2  # the slabs went to both workers
     split = tmp_path / "slabs" / row["path"]
     assert row["sha256"] == sw.sha256_file(split)
     res = run("sweep", "-o", tmp_path / "whole", *args)
@@ -472,5 +508,10 @@ def test_embedded_local_cluster(run, tmp_path):
               *TINY[:-2])
     assert res.exit_code == 0, res.output
     assert "a local cluster of 1 worker" in res.output
+    try:
+        import bokeh  # noqa: F401 - the dashboard needs it
+        assert "Dask dashboard: http://127.0.0.1:" in res.output
+    except ImportError:
+        pass
     rows = manifest_lines(tmp_path / "out")
     assert len(rows) == 2 and all(sw.verified(tmp_path / "out", r) for r in rows)

@@ -114,11 +114,13 @@ def _summary(result: Any, wall: float) -> None:
                    "handled by the scheduler's allowed-failures).")
 @click.option("--chunk", type=click.IntRange(1, 1 << 26), default=1 << 20, show_default=True,
               help="Cells per kernel launch on the workers.")
+@click.option("--connect-timeout", type=click.FloatRange(0.1, None), default=30.0, show_default=True,
+              help="Seconds to wait for the scheduler, and for its first worker.")
 @click.option("--dry-run", is_flag=True, help="List the tables and their total size; compute nothing.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 def command(plan: Path | None, output: Path, items: tuple[str, ...], scheduler: str | None, workers: int | None,
-            device: str | None, writer: str, slab_cells: int | None, retries: int, chunk: int, dry_run: bool,
-            quiet: bool) -> None:
+            device: str | None, writer: str, slab_cells: int | None, retries: int, chunk: int,
+            connect_timeout: float, dry_run: bool, quiet: bool) -> None:
     """Tabulate every table of PLAN (a TOML file) and of the -p ranges into the folder OUTPUT.
 
     \b
@@ -176,7 +178,7 @@ def command(plan: Path | None, output: Path, items: tuple[str, ...], scheduler: 
     signal.signal(signal.SIGTERM, on_term)
     try:
         try:
-            engine = sw.start_engine(scheduler, workers, n_tasks=max(1, len(todo)))
+            engine = sw.start_engine(scheduler, workers, n_tasks=max(1, len(todo)), wait_s=connect_timeout)
         except FibertabError as exc:
             raise _fail(exc) from None
         where = scheduler or f"a local cluster of {engine.n_workers} worker{'s' if engine.n_workers != 1 else ''}"
