@@ -36,7 +36,6 @@ import contextlib
 import hashlib
 import itertools
 import json
-import math
 import os
 import re
 import secrets
@@ -598,10 +597,14 @@ def _distributed() -> Any:
 
 
 def default_workers(n_tasks: int) -> int:
-    """Workers of the embedded cluster: half the cores (each PoCL worker spreads its kernels over
-    every core; two per core pair let one compile, compress and write while the other computes),
-    at least one, no more than there are tasks."""
-    return max(1, min(n_tasks, (os.cpu_count() or 1) // 2 or 1))
+    """Workers of the embedded cluster: half the cores, at least two, no more than there are tasks.
+
+    Each worker's PoCL already spreads a kernel over every core; a second worker overlaps one
+    table's kernel build, compression, hashing and writing with another's kernel (on 2 cores,
+    1.5× the tables/s of one worker for small tables, 1.2× for 0.5 M-cell ones:
+    bench/bench_sweep.py). More workers than that only share the same cores.
+    """
+    return max(1, min(n_tasks, max(2, (os.cpu_count() or 1) // 2)))
 
 
 def start_engine(scheduler: str | None = None, n_workers: int | None = None, *, n_tasks: int = 1,

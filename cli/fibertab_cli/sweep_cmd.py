@@ -100,7 +100,7 @@ def _summary(result: Any, wall: float) -> None:
                    "theta_l, ..., heights, height, quantity, precision, sampling, fold) or model parameter.")
 @click.option("--scheduler", metavar="tcp://HOST:PORT",
               help="Run on this Dask scheduler instead of an embedded local cluster.")
-@click.option("--workers", type=click.IntRange(1, 1024), help="Workers of the embedded cluster [default: half the cores].")
+@click.option("--workers", type=click.IntRange(1, 1024), help="Workers of the embedded cluster [default: half the cores, at least 2].")
 @click.option("--device", metavar="SPEC", help="OpenCL device on every worker (default: each worker's "
                                                "FIBERTAB_DEVICE, else PoCL).")
 @click.option("--writer", type=click.Choice(["auto", "client"]), default="auto", show_default=True,
