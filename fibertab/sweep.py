@@ -854,4 +854,5 @@ def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engin
             if probe is not None:
                 with contextlib.suppress(FileNotFoundError):
                     (folder / probe).unlink()
+        remove_partials(folder)  # every task is done: what is left is from writers that died
     return Result(rows, skipped)

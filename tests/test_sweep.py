@@ -141,6 +141,11 @@ def partials(folder: Path) -> list[Path]:
     return sorted(folder.glob(exrio.TMP_PREFIX + "*"))
 
 
+def stamps(folder: Path) -> dict[str, int]:
+    """The modification times of the tables under their final names."""
+    return {p.name: p.stat().st_mtime_ns for p in folder.glob("*.exr") if not p.name.startswith(".")}
+
+
 def sweep_cli(*args: str, timeout: float = 240.0, **kw) -> subprocess.Popen:
     """The sweep command in a process of its own (for signals)."""
     return subprocess.Popen([sys.executable, "-m", "fibertab_cli", "sweep", *args], env=ENV,
@@ -315,7 +320,7 @@ def test_sweep_manifest_checksums_and_export_identity(run, two_workers, tmp_path
     rows = manifest_lines(out)
     assert len(rows) == 12 and all(r["status"] == "ok" for r in rows)
     assert "12 written, 0 already done, 0 failed" in res.stdout
-    files = sorted(p.name for p in out.glob("*.exr"))
+    files = sorted(stamps(out))
     assert files == sorted(r["path"] for r in rows)
     for r in rows:
         path = out / r["path"]
@@ -356,11 +361,11 @@ def test_sweep_manifest_checksums_and_export_identity(run, two_workers, tmp_path
         assert (tmp_path / "viaclient" / r["path"]).read_bytes() == (out / r["path"]).read_bytes()
 
     # a rerun finds everything done and touches nothing
-    stamps = {p.name: p.stat().st_mtime_ns for p in out.glob("*.exr")}
+    before = stamps(out)
     res = run("sweep", plan, "-o", out, "--scheduler", two_workers.address)
     assert res.exit_code == 0 and "0 written, 12 already done" in res.stdout
     assert len(manifest_lines(out)) == 12
-    assert stamps == {p.name: p.stat().st_mtime_ns for p in out.glob("*.exr")}
+    assert stamps(out) == before
 
 
 def test_bad_rows_are_recorded_and_the_others_go_on(run, two_workers, tmp_path):
@@ -455,17 +460,18 @@ def test_killed_worker_then_rerun_recomputes_nothing(two_workers, tmp_path):
     rows = manifest_lines(out)
     assert len(rows) == 14 and all(r["status"] == "ok" for r in rows)
     assert len({r["name"] for r in rows}) == 14  # every table once
+    assert partials(out) == []  # a worker killed while writing leaves its temporary file; the sweep removes it
     for r in rows:
         assert sw.verified(out, r)
         exrio.read_table(out / r["path"])
-    stamps = {p.name: p.stat().st_mtime_ns for p in out.glob("*.exr")}
+    before = stamps(out)
     rerun = subprocess.run([sys.executable, "-m", "fibertab_cli", "sweep", str(plan), "-o", str(out),
                             "--scheduler", two_workers.address], env=ENV, capture_output=True, text=True,
                            timeout=240)
     assert rerun.returncode == 0, rerun.stderr
     assert "0 written, 14 already done" in rerun.stdout
     assert len(manifest_lines(out)) == 14
-    assert stamps == {p.name: p.stat().st_mtime_ns for p in out.glob("*.exr")}
+    assert stamps(out) == before
     assert partials(out) == []
 
 
@@ -489,7 +495,7 @@ def test_sigint_to_the_client_leaves_no_partial_file(two_workers, tmp_path):
     assert partials(out) == []
     rows = {r["name"]: r for r in manifest_lines(out)}
     assert 1 <= len(rows) < 14
-    for p in out.glob("*.exr"):  # whatever is under a final name is a whole table
+    for p in map(out.joinpath, stamps(out)):  # whatever is under a final name is a whole table
         if p.name in rows:
             assert sw.verified(out, rows[p.name])
         else:  # written, and Ctrl-C came before its manifest row: whole, and recomputed on the rerun
