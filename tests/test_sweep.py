@@ -405,6 +405,17 @@ fold = true            # folding needs even resolutions
         assert exrio.read_table(out / r["path"]).meta["model"]["name"] == r["model"]
 
 
+def test_an_error_on_the_workers_fails_its_tables_only(run, two_workers, tmp_path):
+    out = tmp_path / "out"
+    res = run("sweep", "-o", out, "-p", "exponent=10,20", *TINY, "--device", "no-such-device",
+              "--scheduler", two_workers.address)
+    assert res.exit_code == 2, res.output
+    rows = manifest_lines(out)
+    assert len(rows) == 2 and all(r["status"] == "failed" for r in rows)
+    assert all("no OpenCL device matches 'no-such-device'" in r["error"] for r in rows)
+    assert stamps(out) == {} and partials(out) == []
+
+
 def test_slab_split_table_equals_the_single_machine_table(run, two_workers, tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", EPOCH)
     args = ["-p", "exponent=30", "-p", "theta_l=4", "-p", "phi_l=6", "-p", "theta_v=4", "-p", "phi_e=4",
