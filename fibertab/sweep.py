@@ -762,10 +762,11 @@ def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engin
                         tab.writer.__exit__(None, None, None)
                     except FibertabError as exc:
                         error = str(exc)
-                elif tab.write is not None:
+                elif tab.write is not None:  # the file is open: abandon it (its temporary file goes)
                     exc = exrio.TableFileError(error)
                     with contextlib.suppress(FibertabError):
                         tab.writer.__exit__(type(exc), exc, None)
+                tab.write = None
                 if error is None:
                     wall = time.perf_counter() - tab.t0
                     emit(tab.job, {"status": "ok", "written_by": "client", "slabs": len(tab.ranges),
@@ -846,7 +847,7 @@ def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engin
             if futures:
                 client.cancel(list(futures))
             for tab in slabbed:
-                if tab.write is not None and tab.next_write < len(tab.ranges):
+                if tab.write is not None:  # a file being streamed: its temporary file goes
                     with contextlib.suppress(Exception):
                         tab.writer.__exit__(type(exc), exc, exc.__traceback__)
             raise

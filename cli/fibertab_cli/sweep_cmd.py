@@ -77,11 +77,11 @@ def _summary(result: Any, wall: float) -> None:
         click.echo(f"{'table':<{width}}  {'status':<7} {'cells':>11} {'file':>10} {'time':>8} {'cells/s':>9}")
         for r in rows:
             t = r.get("timings", {})
-            busy = t.get("tabulate_s") or t.get("task_s") or t.get("wall_s") or 0.0
-            if r.get("status") == "ok":
-                rate = f"{r['cells'] / busy:9.3g}" if busy else f"{'-':>9}"
+            busy = t.get("tabulate_s", 0.0) + t.get("write_s", 0.0) or t.get("task_s", 0.0)
+            if r.get("status") == "ok":  # time: tabulating and writing; the rate: tabulating
+                rate = f"{r['cells'] / t['tabulate_s']:9.3g}" if t.get("tabulate_s") else f"{'-':>9}"
                 click.echo(f"{r['name']:<{width}}  {'reused' if r.get('reused') else 'ok':<7} {r['cells']:>11} "
-                           f"{_size(r.get('bytes', 0)):>10} {t.get('wall_s', 0.0):7.2f}s {rate}")
+                           f"{_size(r.get('bytes', 0)):>10} {busy:7.2f}s {rate}")
             else:
                 click.echo(f"{r['name']:<{width}}  {'FAILED':<7} {r.get('error')}")
     cells = sum(r["cells"] for r in ok)
