@@ -28,7 +28,7 @@ distributed = pytest.importorskip("distributed", reason="the sweep extra (dask[d
 EPOCH = "1767225600"  # 2026-01-01T00:00:00Z
 ROOT = Path(fibertab.__file__).resolve().parent.parent
 ENV = {**os.environ, "SOURCE_DATE_EPOCH": EPOCH,
-       "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "cli"), os.environ.get("PYTHONPATH", "")])}
+       "PYTHONPATH": os.pathsep.join(p for p in [str(ROOT), str(ROOT / "cli"), os.environ.get("PYTHONPATH")] if p)}
 START_TIMEOUT = 60.0
 TINY = ["-p", "theta_l=4", "-p", "phi_l=4", "-p", "theta_v=4", "-p", "phi_e=6", "-p", "heights=3"]
 
@@ -181,6 +181,23 @@ def test_stream_table_writes_the_bytes_of_write_table(tmp_path, monkeypatch, run
             for y in range(0, spec.image_shape[0], 5):  # blocks that do not align with H slices
                 write({c: v[y:y + 5] for c, v in tab.channels.items()})
         assert (tmp_path / "rows.exr").read_bytes() == whole.read_bytes(), kw
+
+
+def test_source_date_epoch_fixes_created_and_nothing_else(tmp_path, monkeypatch, runtime):
+    from fibertab.errors import ParameterError
+    from fibertab.tabulate import make_spec, tabulate
+
+    tab = tabulate(make_spec("banks1994", theta_l=4, phi_l=4, theta_v=4, phi_e=4), runtime)
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", EPOCH)
+    a = exrio.write_table(tmp_path / "a.exr", tab)
+    assert exrio.read_header(a)["generator"]["created"] == "2026-01-01T00:00:00+00:00"
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225601")
+    b = exrio.write_table(tmp_path / "b.exr", tab)
+    assert a.read_bytes() != b.read_bytes() and sw.same_table(a, b)
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "tomorrow")
+    with pytest.raises(ParameterError, match="SOURCE_DATE_EPOCH must be a whole number"):
+        exrio.write_table(tmp_path / "c.exr", tab)
+    assert not (tmp_path / "c.exr").exists()
 
 
 def test_stream_table_short_of_rows_leaves_nothing(tmp_path, runtime):
