@@ -10,7 +10,8 @@ the plan once into a scratch folder (worker start-up, kernel builds), then ``--r
 fresh folders; the best of those is reported. The export baselines, on the same tables: "export
 in-process" is `tabulate` + `write_table` one table after the other in this process (warm
 runtime, kernels built beforehand), what the sweep's tasks do; "export CLI" is `fibertab export` in a new process per
-table, what a shell loop pays (three tables timed, per table).
+table, what a shell loop pays (three tables timed, per table). Last, the client's peak memory for
+one large table that the client writes, whole and in slabs.
 """
 
 from __future__ import annotations
@@ -71,6 +72,40 @@ def sweep_time(engine: sw.Engine, jobs: list[sw.Job], scratch: Path, repeat: int
     return best
 
 
+CLIENT = """
+import resource, sys
+from fibertab_cli.main import cli
+try:
+    cli(sys.argv[1:], prog_name="fibertab", standalone_mode=False)
+finally:
+    print(f"peak-rss-kib {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}", file=sys.stderr)
+"""
+
+
+def client_memory(scratch: Path, r: int, nh: int) -> None:
+    """The sweep client's peak memory for one large table written by the client: whole, and in
+    slabs of one H slice (the workers' memory is their own)."""
+    cells = r ** 4 * nh
+    print()
+    print(f"One {r}^4 x {nh} table ({cells} cells, {cells * 8 / 2**20:.0f} MiB of pixels), written by the "
+          "client (--writer client), 2 workers:")
+    print()
+    print("| how | client peak RSS | time |")
+    print("| --- | ---: | ---: |")
+    for label, extra in (("whole table, one task", []), (f"{nh} slabs of one H slice", ["--slab-cells", str(r ** 4)])):
+        out = scratch / f"mem-{len(extra)}"
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-c", CLIENT, "sweep", "-o", str(out), "-p", f"resolution={r}",
+                               "-p", f"heights={nh}", "--writer", "client", "--workers", "2", "-q", *extra],
+                              capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise SystemExit(proc.stderr)
+        kib = int(proc.stderr.split("peak-rss-kib")[-1])
+        print(f"| {label} | {kib / 2**10:.0f} MiB | {wall:.1f} s (with cluster start) |")
+        shutil.rmtree(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tables", type=int, default=24)
@@ -113,6 +148,7 @@ def main() -> None:
         for label, cells, over, saved in overheads:
             print(f"{label} tables ({cells} cells): a 1-worker sweep costs {over * 1e3:+.0f} ms per table over "
                   f"in-process exports, and saves {saved * 1e3:.0f} ms per table over a shell loop of exports")
+        client_memory(scratch, 24, 32)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 
