@@ -600,9 +600,9 @@ def default_workers(n_tasks: int) -> int:
     """Workers of the embedded cluster: half the cores, at least two, no more than there are tasks.
 
     Each worker's PoCL already spreads a kernel over every core; a second worker overlaps one
-    table's kernel build, compression, hashing and writing with another's kernel (on 2 cores,
-    1.5× the tables/s of one worker for small tables, 1.2× for 0.5 M-cell ones:
-    bench/bench_sweep.py). More workers than that only share the same cores.
+    table's kernel build, compression, hashing and writing with another's kernel (on a shared
+    2-core machine, 1.1–1.5× the tables/s of one worker for small tables and 1.2× for 0.5 M-cell
+    ones, in two runs of bench/bench_sweep.py). More workers than that only share the same cores.
     """
     return max(1, min(n_tasks, max(2, (os.cpu_count() or 1) // 2)))
 
