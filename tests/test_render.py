@@ -239,7 +239,7 @@ def test_png_figure_shows_the_panels_and_labels(result, tmp_path):
     for i in range(4):
         for j in range(2):
             x, y = rd.panel_origin(i, j, (128, 104))
-            np.testing.assert_array_equal(img[y:y + 104, x:x + 128], rd.to_srgb8(result.image[i, j]))
+            np.testing.assert_array_equal(img[y:y + 104, x:x + 128], rd.to_srgb8(result.image[i, j], rd.figure_exposure(result)))
     # labels: dark text in the left margin, next to each row
     margin = img[:, :150].min(axis=-1)
     assert (margin < 100).sum() > 200

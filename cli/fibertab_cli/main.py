@@ -20,14 +20,11 @@ import click
 import fibertab
 from fibertab.errors import FibertabError, ParameterError
 
-CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+from fibertab_cli.common import CONTEXT, OneLineErrors, check_output, check_size, gib
+from fibertab_cli.common import fail as _fail
 
 
-def _fail(exc: FibertabError) -> click.ClickException:
-    return click.UsageError(str(exc)) if isinstance(exc, ParameterError) else click.ClickException(str(exc))
-
-
-@click.group(context_settings=CONTEXT)
+@click.group(cls=OneLineErrors, context_settings=CONTEXT)
 @click.version_option(fibertab.__version__, "-V", "--version", prog_name="fibertab")
 def cli() -> None:
     """Tabulate fibre shading models (Banks, Poulin–Fournier, Hast varying topology) with OpenCL
@@ -38,6 +35,22 @@ def cli() -> None:
     fibertab info silk.exr                 # what the table holds
     fibertab models                        # the models and their parameters
     fibertab devices                       # the OpenCL devices
+
+    \b
+    Options mean the same in every command:
+      -o, --output FILE        the file written (export: the table; render: the figure; plot: the PNG)
+      -f, --force              replace an existing output file (and write a name with an unusual suffix)
+      --force-size             go on although the work needs more memory than is available
+      -q, --quiet              no progress on stderr
+      -p, --param NAME=VALUE   a model parameter (see `fibertab models`)
+      -n, --exponent N         the specular exponent n of the models
+      -H, --height H           the climbing height H in [0, √3] (hast2006)
+      -r, --resolution N       samples on every angle axis of a table (export, render's tables)
+      --heights N              samples of H of a table
+      --theta-l, --phi-l DEG   the light direction in degrees (plot)
+      --device SPEC            the OpenCL device
+    Counts of an export's axes are --theta-l-samples, --phi-l-samples, --theta-v-samples and
+    --phi-e-samples. Errors are one line; usage errors exit with 2, other failures with 1.
     """
 
 
@@ -71,20 +84,21 @@ class _Terminated(BaseException):
 @cli.command(context_settings=CONTEXT)
 @click.argument("model", required=False, default=fibertab.DEFAULT_MODEL, metavar="[MODEL]")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="The EXR file to write.")
-@click.option("-n", "--exponent", type=float, help="Specular exponent n ≥ 0 (default 20).")
-@click.option("--lobe", type=click.Choice(["phong", "blinn"]), help="Specular lobe (default phong).")
-@click.option("--spec-cos/--no-spec-cos", default=None, help="Multiply the lobe by n·L (reciprocal specular).")
+              help="The EXR table to write (a name ending in .exr).")
+@click.option("-n", "--exponent", type=float, help="Specular exponent n ≥ 0.  [default: 20]")
+@click.option("--lobe", type=click.Choice(["phong", "blinn"]), help="Specular lobe.  [default: phong]")
+@click.option("--spec-cos/--no-spec-cos", default=None,
+              help="Multiply the lobe by n·L (reciprocal specular).  [default: no-spec-cos]")
 @click.option("-p", "--param", "params", multiple=True, metavar="NAME=VALUE",
               help="Any model parameter, e.g. -p d=4 -p h=0.5 for poulin1990 (see `fibertab models`).")
 @click.option("-r", "--resolution", type=int,
-              help="Samples on every angle axis (θ_L, φ_L, θ_V, φ_E)  [default: 24, 56, 18, 64].")
-@click.option("--theta-l", type=int, help="Samples of θ_L (overrides --resolution).")
-@click.option("--phi-l", type=int, help="Samples of φ_L (overrides --resolution).")
-@click.option("--theta-v", type=int, help="Samples of θ_V (overrides --resolution).")
-@click.option("--phi-e", type=int, help="Samples of φ_E (overrides --resolution).")
+              help="Samples on every angle axis (θ_L, φ_L, θ_V, φ_E).  [default: 24, 56, 18, 64]")
+@click.option("--theta-l-samples", "theta_l", type=int, metavar="N", help="Samples of θ_L (overrides --resolution).")
+@click.option("--phi-l-samples", "phi_l", type=int, metavar="N", help="Samples of φ_L (overrides --resolution).")
+@click.option("--theta-v-samples", "theta_v", type=int, metavar="N", help="Samples of θ_V (overrides --resolution).")
+@click.option("--phi-e-samples", "phi_e", type=int, metavar="N", help="Samples of φ_E (overrides --resolution).")
 @click.option("--heights", type=int,
-              help="Samples of H on [0, √3], both ends included (hast2006)  [default: 23].")
+              help="Samples of H on [0, √3], both ends included (hast2006).  [default: 23]")
 @click.option("-H", "--height", type=float, help="Fix H in [0, √3]: a 4-D table (hast2006).")
 @click.option("--sampling", type=click.Choice(["adapted", "uniform"]), default="adapted", show_default=True,
               help="adapted: θ evenly to 0.001 rad of the poles, φ at Chebyshev points (dense towards the "
@@ -95,22 +109,26 @@ class _Terminated(BaseException):
               help="Pixel type of the EXR channels.")
 @click.option("--fold/--no-fold", default=False, show_default=True,
               help="Store only θ_L ≥ 0 and φ_L ≥ 0 (exact mirror symmetries; needs even resolutions).")
-@click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name (default: PoCL).")
+@click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name.  [default: PoCL]")
 @click.option("--chunk", type=click.IntRange(1, 1 << 26), default=1 << 20, show_default=True,
               help="Cells per kernel launch (bounds memory beyond the output).")
-@click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file.")
+@click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file; allow a name not ending in .exr.")
+@click.option("--force-size", is_flag=True, help="Export even if the table needs more memory than is available.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 def export(model: str, output: Path, exponent: float | None, lobe: str | None, spec_cos: bool | None,
            params: tuple[str, ...], resolution: int | None, theta_l: int | None, phi_l: int | None,
            theta_v: int | None, phi_e: int | None, heights: int | None, height: float | None, sampling: str,
            quantity: str,
-           precision: str, fold: bool, device: str | None, chunk: int, force: bool, quiet: bool) -> None:
+           precision: str, fold: bool, device: str | None, chunk: int, force: bool, force_size: bool,
+           quiet: bool) -> None:
     """Tabulate MODEL (default hast2006) into the EXR table OUTPUT.
 
     The table samples θ_L, θ_V (equally spaced) and φ_L, φ_E (Chebyshev points, dense towards
     the horizon) in (−90°, 90°) and, for hast2006, the
     height H (nodes of [0, √3]); its header describes it completely (see `fibertab info`).
-    The written path is printed on stdout.
+    The written path is printed on stdout. Before any work, the output is checked (writable,
+    not an existing file without --force) and so is the memory the export needs: about the
+    table itself plus one chunk (--force-size goes on anyway).
     """
     from fibertab import exrio, tabulate as tb
     from fibertab.opencl import Runtime
@@ -135,7 +153,13 @@ def export(model: str, output: Path, exponent: float | None, lobe: str | None, s
             theta_v=theta_v or resolution, phi_e=phi_e or resolution,
             heights=heights, height=height, quantity=quantity, precision=precision, fold=fold,
             sampling=sampling)
-        exrio.check_writable(output, force)
+    except FibertabError as exc:
+        raise _fail(exc) from None
+    check_output(output, force, suffixes=(".exr",), what="a table")
+    check_size(export_memory(spec, chunk), f"this {m.name} table ({spec.cells:.3g} cells, {gib(table_bytes(spec))})",
+               "try --fold (a quarter of θ_L, φ_L stored), --precision half (half the bytes) or a smaller "
+               "--resolution / --heights", force_size)
+    try:
         runtime = Runtime(device)
     except FibertabError as exc:
         raise _fail(exc) from None
@@ -162,6 +186,21 @@ def export(model: str, output: Path, exponent: float | None, lobe: str | None, s
     finally:
         signal.signal(signal.SIGTERM, previous)
     click.echo(str(path))
+
+
+def table_bytes(spec: Any) -> int:
+    """The bytes of a table's channels in memory (what the file holds, uncompressed)."""
+    import numpy as np
+
+    return spec.cells * len(spec.channels) * np.dtype(spec.dtype).itemsize
+
+
+def export_memory(spec: Any, chunk: int) -> int:
+    """The peak memory an export adds: its output arrays, two sets of float32 staging buffers of one
+    chunk, and 64 MiB for the rest (the measured peak is the output plus about 116 MiB with the
+    default chunk of 2^20 cells, BENCHMARKS.md)."""
+    chunk = max(1, min(int(chunk), spec.cells))
+    return table_bytes(spec) + 2 * len(spec.channels) * 4 * chunk + (64 << 20)
 
 
 class _progress:

@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import click
 
 from fibertab.errors import FibertabError, ParameterError
 from fibertab.render import DEFAULT_LIGHTS, Settings
-
-CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+from fibertab_cli.common import CONTEXT, Phases, check_output, check_size, fail, require
 #: the library's defaults, shown in the help (fibertab.render holds no heavy imports)
 _DEFAULTS = Settings()
 
@@ -40,68 +38,40 @@ def _size(text: str) -> tuple[int, int]:
     try:
         size = (int(w), int(h) if sep else int(w))
     except ValueError:
-        raise ParameterError(f"--size takes WIDTHxHEIGHT in pixels (or one number for a square); got {text!r}") from None
+        raise ParameterError(f"--panel-size takes WIDTHxHEIGHT in pixels (or one number for a square); got {text!r}") from None
     return size
-
-
-class _Phases:
-    """One progress bar on stderr per phase of the work (one line each if stderr is a log); --quiet: none."""
-
-    def __init__(self, quiet: bool) -> None:
-        self.quiet = quiet
-        self.bar: Any = None
-        self.label = ""
-
-    def start(self, label: str, total: int) -> Callable[[int], None]:
-        """Close the running phase and start the next; returns its step callback."""
-        self.close()
-        self.label, self.t0 = label, time.perf_counter()
-        if self.quiet:
-            return lambda n: None
-        if not sys.stderr.isatty():
-            click.echo(f"{label}: {total} ...", err=True)
-            return lambda n: None
-        self.bar = click.progressbar(length=total, label=label, file=sys.stderr, show_eta=True, show_percent=True)
-        self.bar.__enter__()
-        return self.bar.update
-
-    def close(self, failed: bool = False) -> None:
-        if self.bar is not None:
-            self.bar.__exit__(None, None, None)
-            self.bar = None
-        if self.label and not self.quiet and not failed:
-            click.echo(f"{self.label}: done in {time.perf_counter() - self.t0:.1f} s", err=True)
-        self.label = ""
 
 
 @click.command("render", context_settings=CONTEXT)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="The labelled figure, a PNG file.")
-@click.option("--exr", "exr_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="The linear image (R, G, B float32, no labels) [default: OUTPUT with suffix .exr].")
-@click.option("-s", "--size", default=f"{_DEFAULTS.width}x{_DEFAULTS.height}", show_default=True, metavar="WxH",
-              help="Size of each of the panels in pixels.")
-@click.option("--samples", type=click.IntRange(1, 8), default=_DEFAULTS.samples, show_default=True,
+@click.option("--exr", "exr_path", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
+              help="Also write the linear image of the rows of shading (R, G, B float32, no labels) to FILE.")
+@click.option("--panel-size", "size", default=f"{_DEFAULTS.width}x{_DEFAULTS.height}", show_default=True,
+              metavar="WxH", help="Size of each of the panels in pixels.")
+@click.option("--rays", "samples", type=click.IntRange(1, 8), default=_DEFAULTS.samples, show_default=True,
               help="Rays per pixel along each axis (antialiasing).")
 @click.option("--elevation", type=float, default=_DEFAULTS.elevation, show_default=True,
               help="Camera elevation above the torus' plane, degrees (orthographic camera).")
 @click.option("-l", "--light", "lights", multiple=True, metavar="X,Y,Z",
-              help="A light direction in view space (x right, y up, z towards the viewer); one column each. "
+              help="A light direction in view space (x right, y up, z towards the viewer); one column each.  "
                    f"[default: {' and '.join(_triple(l) for l in DEFAULT_LIGHTS)}]")
 @click.option("-n", "--exponent", type=float,
-              help="Specular exponent of every model [default: the given tables', else 20].")
+              help="Specular exponent of every model.  [default: the given tables', else 20]")
 @click.option("--diffuse", default=_triple(_DEFAULTS.diffuse), show_default=True, metavar="R,G,B",
               help="Diffuse colour k_d (linear).")
 @click.option("--specular", default=_triple(_DEFAULTS.specular), show_default=True, metavar="R,G,B",
               help="Specular colour k_s (linear).")
 @click.option("--ambient", type=float, default=_DEFAULTS.ambient, show_default=True, help="Ambient light, times k_d.")
-@click.option("--exposure", type=float, default=1.0, show_default=True, help="Scale of the PNG (not the EXR).")
+@click.option("--exposure", default="auto", show_default=True, metavar="auto|NUMBER",
+              help="Scale of the PNG's shading rows (not the EXR); auto: the brightest pixel of all rows just "
+                   "below white.")
 @click.option("--topology", type=click.Choice(["geometric", "linear"]), default=_DEFAULTS.topology, show_default=True,
               help="H_math on the torus: geometric (cos β = 2^k c, MODEL.md §6.2) or linear (β = 60°·s).")
 @click.option("--map", "map_image", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="IMAGE",
               help="A greyscale topology map (texel b in [0, 1] → H + 0.5 b − 0.25, clamped to [0, √3]); "
-                   "x runs around the ring, y along the fibres. [default: the built-in fibrous map]")
-@click.option("--map-seed", type=click.IntRange(0), help="Seed of the built-in map [default: 2006].")
+                   "x runs around the ring, y along the fibres.  [default: the built-in fibrous map]")
+@click.option("--map-seed", type=click.IntRange(0), help="Seed of the built-in map.  [default: 2006]")
 @click.option("--map-repeat", default=_triple(_DEFAULTS.map_repeat), show_default=True, metavar="U,V",
               help="Map tiles around the ring and around the tube.")
 @click.option("-t", "--table", "table_paths", multiple=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
@@ -117,18 +87,21 @@ class _Phases:
 @click.option("--direct", type=click.Choice(["opencl", "numpy"]), is_flag=False, flag_value="opencl",
               default=None, help="Shade from the models themselves (OpenCL kernel, or the slow NumPy reference) "
                                  "instead of the tables, and report how the two renders differ.")
-@click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name (default: PoCL).")
+@click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name.  [default: PoCL]")
 @click.option("-f", "--force", is_flag=True, help="Overwrite existing output files.")
+@click.option("--force-size", is_flag=True, help="Render even if the work needs more memory than is available.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bars.")
 def command(output: Path, exr_path: Path | None, size: str, samples: int, elevation: float,
            lights: tuple[str, ...], exponent: float | None, diffuse: str, specular: str, ambient: float,
-           exposure: float, topology: str, map_image: Path | None, map_seed: int | None, map_repeat: str,
+           exposure: str, topology: str, map_image: Path | None, map_seed: int | None, map_repeat: str,
            table_paths: tuple[Path, ...], resolution: int, heights: int, save_tables: Path | None,
-           direct: str | None, device: str | None, force: bool, quiet: bool) -> None:
+           direct: str | None, device: str | None, force: bool, force_size: bool, quiet: bool) -> None:
     """Render the poster's comparison: a fibre-wound torus shaded four ways under each light.
 
     Rows, top to bottom: Banks' fast method, Poulin–Fournier, Hast's varying topology, and
-    varying topology with a topology map (A. Hast, Topology maps for anisotropic shading, Fig. 6/7).
+    varying topology with a topology map (A. Hast, Topology maps for anisotropic shading, Fig. 6/7),
+    then two false-coloured difference rows with their scale: varying topology minus
+    Poulin–Fournier (where the fibres climb) and map minus no map. One exposure for all rows.
     The torus' outer circumference is 4x its inner one; its fibres are wound around the tube.
     Shading goes through the tables and the loader (Table.eval), as a user's renderer does;
     tables not given with --table are exported in memory and not kept (see --save-tables).
@@ -138,17 +111,17 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
     fibertab render -o torus.png
     fibertab render -o torus.png -t silk.exr -l 0,1,1 -l 1,0,0.3 --map weave.png
     fibertab render -o torus.png --direct         # also report table vs model
+    fibertab render -o torus.png --exr torus.exr  # also the linear image
     """
     from fibertab import exrio, render as rd
     from fibertab.bumpmap import DEFAULT_SEED, fibrous_map, load_map
     from fibertab.opencl import Runtime
     from fibertab.table import from_tabulated, load
-    from fibertab_cli.main import _fail
-
+    _fail = fail
+    require("render", [("PIL", "Pillow")])
     try:
-        exr_path = exr_path if exr_path is not None else output.with_suffix(".exr")
-        if exr_path.resolve() == output.resolve():
-            raise ParameterError("the figure and the EXR image need different file names (give --exr)")
+        if exr_path is not None and exr_path.resolve() == output.resolve():
+            raise ParameterError("the figure (-o) and the linear image (--exr) need different file names")
         if map_image is not None and map_seed is not None:
             raise ParameterError("--map-seed is for the built-in map; it cannot go with --map IMAGE")
         w, h = _size(size)
@@ -158,18 +131,24 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
             diffuse=_numbers(diffuse, 3, "--diffuse"), specular=_numbers(specular, 3, "--specular"),
             ambient=ambient, topology=topology,
             map_repeat=_numbers(map_repeat, 2, "--map-repeat", int))
-        if not (math.isfinite(exposure) and exposure > 0.0):
-            raise ParameterError(f"--exposure must be a number > 0; got {exposure}")
+        scale = _exposure(exposure)
         given = rd.check_tables([load(p) for p in table_paths])
         exponent = _exponent(exponent, given)
-        for path in (output, exr_path):
-            exrio.check_writable(path, force)
         missing = [m for m in rd.MODELS_NEEDED if m not in given]
-        if save_tables is not None:
-            if not save_tables.is_dir():
-                raise ParameterError(f"--save-tables: the folder '{save_tables}' does not exist")
-            for m in missing:
-                exrio.check_writable(save_tables / f"{m}.exr", force)
+        if save_tables is not None and not save_tables.is_dir():
+            raise ParameterError(f"--save-tables: the folder '{save_tables}' does not exist")
+    except FibertabError as exc:
+        raise _fail(exc) from None
+    check_output(output, force, "-o", suffixes=(".png",), what="the figure")
+    if exr_path is not None:
+        check_output(exr_path, force, "--exr", suffixes=(".exr",), what="the linear image")
+    for m in missing if save_tables is not None else ():
+        check_output(save_tables / f"{m}.exr", force, "--save-tables")
+    check_size(render_memory(settings, resolution, heights, missing, direct is not None),
+               f"this render (tables of {resolution} samples per angle, {len(settings.lights)} light(s) of "
+               f"{settings.width}x{settings.height} pixels x {settings.samples}^2 rays)",
+               "try a smaller --resolution, --heights, --panel-size or --rays", force_size)
+    try:
         if map_image is not None:
             texels, map_name = load_map(map_image), f"map: {map_image.name}"
         else:
@@ -179,7 +158,7 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
     except FibertabError as exc:
         raise _fail(exc) from None
 
-    phases = _Phases(quiet)
+    phases = Phases(quiet)
     try:
         sources = {m: f"table {t.path}" for m, t in given.items()}
         tables = dict(given)
@@ -211,11 +190,14 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
             shown = result
         params = {m: t.parameters for m, t in tables.items()}
         notes = rd.row_notes(params, settings, map_name)
-        png = rd.figure(shown, exposure=exposure, row_notes=notes)
-        attrs = rd.exr_attributes(shown, {r.key: ("direct: " + direct) if direct else sources[r.model]
-                                          for r in shown.rows},
-                                  {"parameters": params, "map": map_name, "exposure_of_png": exposure})
-        exr_written = rd.write_exr(exr_path, shown.grid(), attributes=attrs, overwrite=force)
+        png = rd.figure(shown, exposure=scale, row_notes=notes)
+        exr_written = None
+        if exr_path is not None:
+            attrs = rd.exr_attributes(shown, {r.key: ("direct: " + direct) if direct else sources[r.model]
+                                              for r in shown.rows},
+                                      {"parameters": params, "map": map_name,
+                                       "exposure_of_png": rd.figure_exposure(shown, scale)})
+            exr_written = rd.write_exr(exr_path, shown.grid(), attributes=attrs, overwrite=force)
         png_written = rd.write_png(output, png, overwrite=force)
     except FibertabError as exc:
         phases.close(failed=True)
@@ -225,9 +207,35 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
         click.echo("Error: interrupted; the figure was not written", err=True)
         sys.exit(130)
     click.echo(str(png_written))
-    click.echo(str(exr_written))
+    if exr_written is not None:
+        click.echo(str(exr_written))
     for line in report:
         click.echo(line)
+
+
+def _exposure(text: str) -> float | None:
+    """--exposure: None for auto, else a number > 0."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0.0):
+        raise ParameterError(f"--exposure takes 'auto' or a number > 0; got {text!r}")
+    return value
+
+
+def render_memory(settings: Settings, resolution: int, heights: int, models: list[str], direct: bool) -> int:
+    """Peak memory of a render: the tables exported in memory (their arrays, and the loader's copy;
+    the interpolation-error tables too with --direct), and about 0.5 KiB per ray for the hits'
+    frames, directions, heights and shaded values."""
+    from fibertab.models import get_model
+
+    cells = sum(resolution ** 4 * (heights if get_model(m).has_height else 1) for m in models)
+    per_cell = 2 * 4 * (2 + (2 if direct else 0))
+    rays = settings.width * settings.height * settings.samples ** 2
+    return cells * per_cell + rays * 512 * (2 if direct else 1) + (64 << 20)
 
 
 def _exponent(exponent: float | None, tables: dict[str, Any]) -> float:
