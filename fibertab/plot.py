@@ -346,6 +346,13 @@ def fibre_centres(model: str, params: Params, H: float, half_width: float) -> tu
     return tiled[keep], floor
 
 
+def patch_top(model: str, params: Params) -> float:
+    """The z (fibre radii) of the highest point the model's fibres reach, at any H: the patch's fixed top."""
+    if model == "hast2006":
+        return SQRT3 + 1.0
+    return float(np.max(fibre_profile(model, params, 0.0)[0][:, 1])) + 1.0
+
+
 def _quads(n0: int, n1: int) -> NDArray[np.int64]:
     """The faces of a (n0 × n1) grid of points in Fortran order, as a VTK cell array of quads."""
     i, j = np.meshgrid(np.arange(n0 - 1), np.arange(n1 - 1), indexing="ij")
@@ -414,6 +421,8 @@ COLOURS = {
     "fibre": "#d9c7a7", "floor": "#9e9e9e", "overlay": "black",
 }
 
+#: pixels between the colour bar's title and its top (the top label reaches half its height above it)
+COLOUR_BAR_TITLE_GAP = 14
 #: the fibres' radius in scene units, where a value equal to the scale reaches 1
 FIBRE_RADIUS = 0.05
 PATCH_HALF = 1.15
@@ -531,6 +540,8 @@ class LobeView:
         self.scalar_bar = self.plotter.scalar_bars[title]
         for prop in (self.scalar_bar.GetTitleTextProperty(), self.scalar_bar.GetLabelTextProperty()):
             _use_font(prop, self.font)
+        # VTK puts the title right on the bar, where the top label's upper half reaches: keep them apart
+        self.scalar_bar.SetVerticalTitleSeparation(COLOUR_BAR_TITLE_GAP)
         if self.overlay_mesh is not None:
             self.overlay_actor = self.plotter.add_mesh(
                 self.overlay_mesh, style="wireframe", color=COLOURS["overlay"], line_width=1.0,
@@ -555,7 +566,9 @@ class LobeView:
     def _fibres(self, pv: Any) -> Any:
         r = FIBRE_RADIUS
         centres, floor = fibre_centres(self.source.model, self.source.params, self.H, PATCH_HALF / r)
-        top = float(np.max(centres[:, 1])) + 1.0
+        # the patch hangs below the origin at a depth that does not change with H: the low fibres
+        # (and the floor) stay where they are and the high ones climb, at most to the origin
+        top = patch_top(self.source.model, self.source.params)
         parts = [pv.Cylinder(center=(0.0, r * y, r * (z - top)), direction=(1.0, 0.0, 0.0), radius=r,
                              height=2.0 * PATCH_HALF, resolution=20) for y, z in centres]
         bottom = r * ((floor if floor is not None else float(np.min(centres[:, 1])) - 1.0) - top)
@@ -766,13 +779,15 @@ def slice_angles(n: int = 181) -> Array:
 class PolarSlices:
     """The two polar slices of a lobe in a matplotlib figure, redrawn in place by :meth:`update`.
 
-    Across the fibres: the N-B plane (θ_V = 0; the angle is φ_E, from N towards B). Along the
+    Across the fibres: along the specular cone θ_V = −θ_L, where the highlight lies (MODEL.md
+    §2.1; the angle is φ_E, from N towards B; for θ_L = 0 this is the N-B plane). Along the
     fibres: the N-T plane (φ_E = 0; the angle is θ_V, from N towards T). Each shows the plotted
-    source (solid) and the overlaid one (dashed), with the light's projection into the plane; the
-    N-T plane also shows the mirror direction θ_V = −θ_L of the specular cone.
+    source (solid) and the overlaid one (dashed), with the light's direction (its φ_L across,
+    its projection into the N-T plane along); the N-T plane also shows the mirror direction
+    θ_V = −θ_L, where it crosses the cone.
     """
 
-    PLANES = ("across the fibres: N–B plane (θ_V = 0), angle φ_E",
+    PLANES = ("across the fibres: on the specular cone θ_V = −θ_L, angle φ_E",
               "along the fibres: N–T plane (φ_E = 0), angle θ_V")
 
     def __init__(self, fig: Any, source: LobeSource, overlay: LobeSource | None = None, n: int = 181) -> None:
@@ -809,7 +824,7 @@ class PolarSlices:
         light = direction(tl, pl)
         marks = ((math.atan2(light[1], light[2]), None), (math.atan2(light[0], light[2]), -tl))
         top = 0.0
-        for (tv, pe), lines, (light_angle, mirror) in zip(((zero, a), (a, zero)), self.lines, marks):
+        for (tv, pe), lines, (light_angle, mirror) in zip(((zero - tl, a), (a, zero)), self.lines, marks):
             v = lobe_values(self.source, settings, tv, pe, H)
             lines["source"].set_data(a, v)
             top = max(top, float(np.max(v)))
@@ -874,17 +889,27 @@ def plot(table: "str | os.PathLike[str] | Table | None" = None, **options: Any) 
 
 
 def screenshot(path: str | os.PathLike[str], table: "str | os.PathLike[str] | Table | None" = None,
-               **options: Any) -> Path:
-    """Render the lobe view off-screen (see :func:`lobe_view`) and write it to the PNG ``path``."""
+               *, overwrite: bool = True, **options: Any) -> Path:
+    """Render the lobe view off-screen (see :func:`lobe_view`) and write it to the PNG ``path``.
+
+    The picture has no sliders or buttons (they do nothing in a PNG) unless ``widgets=True``;
+    it is written atomically (a temporary file, then renamed), replacing an existing file only
+    with ``overwrite``.
+    """
+    from fibertab.render import write_png
+
     out = Path(path)
     if out.suffix.lower() != ".png":
         raise ParameterError(f"screenshots are PNG files: give a name ending in .png; got {out.name!r}")
     if not out.parent.is_dir():
         raise PlotError(f"cannot write {out}: the folder {out.parent} does not exist")
     options.setdefault("off_screen", True)
+    options.setdefault("widgets", False)
     view = lobe_view(table, **options)
     try:
-        view.screenshot(out)
+        from PIL import Image
+
+        pixels = view.screenshot()
     finally:
         view.close()
-    return out
+    return write_png(out, Image.fromarray(np.ascontiguousarray(pixels[..., :3]), "RGB"), overwrite=overwrite)

@@ -130,7 +130,8 @@ def test_no_overwrite_without_force(run, tmp_path):
     out = tmp_path / "t.exr"
     out.write_bytes(b"keep me")
     r = run("export", "-o", out, *SMALL)
-    assert r.exit_code == 1 and "exists; pass --force" in r.output
+    assert r.exit_code == 1 and "exists; give --force to replace it" in r.output
+    assert "overwrite=True" not in r.output  # the command line's words, not the library's
     assert out.read_bytes() == b"keep me"
     assert run("export", "-o", out, "--force", *SMALL).exit_code == 0
     assert out.read_bytes()[:4] == b"\x76\x2f\x31\x01"
@@ -185,3 +186,64 @@ def test_default_export_matches_the_model(tmp_path):
     assert np.abs(got[:, 0] - ref_d).max() < 1e-4
     assert np.abs(got[:, 1] - ref_s).max() < 1e-4
     assert 0.0 <= t.data.min() and t.data.max() <= 1.0
+
+
+def test_usage_errors_are_one_line(run, tmp_path):
+    for args in (["export", "-o", tmp_path / "x.exr", "--colour", "red"], ["export"], ["plot", "--theta-l", "x"],
+                 ["render", "-o", tmp_path / "f.png", "--light", "1,2"], ["validate", "x.exr", "--points", "0"]):
+        r = run(*args)
+        assert r.exit_code == 2, args
+        lines = r.output.splitlines()
+        assert len(lines) == 1 and lines[0].startswith("Error: "), r.output
+        assert f"(see 'fibertab {args[0]} -h')" in lines[0] or f"(see 'cli {args[0]} -h')" in lines[0]
+
+
+def test_one_meaning_per_flag(run):
+    """The short flags and the shared long ones mean one thing in every command that has them."""
+    import click
+
+    meaning = {}
+    for name, command in cli.commands.items():
+        for p in command.params:
+            if not isinstance(p, click.Option):
+                continue
+            for flag in p.opts:
+                meaning.setdefault(flag, set()).add(p.name)
+    shared = {flag: names for flag, names in meaning.items() if len(names) > 1}
+    assert shared == {}, shared
+    # the vocabulary is documented once, in the group's help
+    text = run("--help").output
+    for flag in ("-o, --output", "-f, --force", "--force-size", "-n, --exponent", "-r, --resolution", "--theta-l"):
+        assert flag in text
+
+
+def test_export_refuses_a_name_of_another_format_without_force(run, tmp_path):
+    out = tmp_path / "table.png"
+    r = run("export", "-o", out, *SMALL)
+    assert r.exit_code == 2 and "a table is .exr, but the name ends in '.png'" in r.output
+    assert not out.exists()
+    assert run("export", "-o", out, "--force", *SMALL).exit_code == 0
+    assert out.read_bytes()[:4] == b"\x76\x2f\x31\x01"  # an EXR, as asked
+
+
+def test_unwritable_output_fails_at_once(run):
+    r = run("export", "-o", "/proc/x.exr", "-r", "6", "--heights", "3")
+    assert r.exit_code == 1 and len(r.output.splitlines()) == 1
+    assert r.output.startswith("Error: cannot write '/proc/x.exr'")
+    assert "cells" not in r.output  # nothing was tabulated
+
+
+def test_the_size_is_checked_before_any_work(run, tmp_path, monkeypatch):
+    from fibertab_cli import common
+
+    out = tmp_path / "big.exr"
+    r = run("export", "-o", out, "-r", "200")
+    assert r.exit_code == 1 and len(r.output.splitlines()) == 1
+    assert "needs about 274.2" in r.output and "GiB is available" in r.output
+    assert "--fold" in r.output and "--precision half" in r.output and "--force-size" in r.output
+    # the estimate: the output arrays plus the staging buffers of one chunk; half the bytes in half precision
+    monkeypatch.setattr(common, "available_memory", lambda: 1 << 20)
+    r = run("export", "-o", out, "-r", "6", "--heights", "3", "--precision", "half")
+    assert r.exit_code == 1 and "6 x" not in r.output and "needs about" in r.output
+    r = run("export", "-o", out, "-r", "6", "--heights", "3", "--force-size", "-q")
+    assert r.exit_code == 0 and out.exists()

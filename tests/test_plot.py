@@ -317,7 +317,7 @@ def test_polar_slices_show_the_lobe_in_the_two_planes(table5):
     across, along = (ax.get_lines() for ax in fig.axes)
     a = plot.slice_angles()
     zero = np.zeros_like(a)
-    want_across = table5.eval_angles(math.radians(30.0), math.radians(20.0), zero, a, 0.5)[..., 0]
+    want_across = table5.eval_angles(math.radians(30.0), math.radians(20.0), zero - math.radians(30.0), a, 0.5)[..., 0]
     want_along = table5.eval_angles(math.radians(30.0), math.radians(20.0), a, zero, 0.5)[..., 0]
     np.testing.assert_allclose(across[0].get_ydata(), want_across, rtol=1e-9)
     np.testing.assert_allclose(along[0].get_ydata(), want_along, rtol=1e-9)
@@ -378,3 +378,78 @@ def test_the_lobe_scale_is_its_own_maximum_or_a_given_number(scale):
             assert view.lobe_actor.mapper.scalar_range == pytest.approx((0.0, scale))
     finally:
         view.close()
+
+
+def test_the_high_fibres_of_the_patch_climb_with_H_and_the_low_ones_stay(table5):
+    view = make_view(table5, channel="diffuse", H=0.0)
+    r = plot.FIBRE_RADIUS
+    try:
+        low0, high0 = view.fibres.bounds[4:6]
+        for H in (0.6, 1.2, 1.7):
+            view.set_height(H)
+            low, high = view.fibres.bounds[4:6]
+            assert low == pytest.approx(low0, abs=1e-6)  # the low fibres rest where they were
+            assert high == pytest.approx(high0 + r * H, rel=1e-3)  # the high ones have climbed by H radii
+            assert high <= 1e-9  # below the lobe's origin
+    finally:
+        view.close()
+
+
+def test_screenshots_have_no_sliders_or_buttons(table5, tmp_path):
+    import matplotlib.image
+
+    out = plot.screenshot(tmp_path / "lobe.png", table5, theta_l=20.0, H=0.3, resolution=32, slices=False,
+                          overlay=False, window_size=SIZE)
+    png = np.round(matplotlib.image.imread(out)[..., :3] * 255).astype(np.int16)
+    bare = make_view(table5, theta_l=20.0, H=0.3)
+    with_widgets = make_view(table5, widgets=True, theta_l=20.0, H=0.3)
+    try:
+        a, b = render(bare), render(with_widgets)
+    finally:
+        bare.close()
+        with_widgets.close()
+    assert np.mean(np.abs(b - a).max(axis=-1) > 24) > 0.005  # the widgets are visible in a window ...
+    assert np.mean(np.abs(png - a).max(axis=-1) > 24) < 0.002  # ... and absent from the screenshot
+
+
+def _ink_rows(img, cols, rows):
+    """Rows (in ``rows``) holding dark text within the columns ``cols``."""
+    region = img[rows[0]:rows[1], cols[0]:cols[1]]
+    return np.nonzero((region.max(axis=-1) < 140).any(axis=1))[0] + rows[0]
+
+
+def test_the_colour_bar_title_keeps_clear_of_the_top_label(table5):
+    view = plot.LobeView(*plot.make_sources(table5, overlay=False),
+                         plot.LobeSettings(channel="specular", log=True, H=1.2), resolution=16,
+                         slices=False, widgets=False, off_screen=True, window_size=(960, 540))
+    try:
+        img = view.screenshot().astype(np.int16)
+    finally:
+        view.close()
+    top_colour = np.array([253, 231, 37])  # viridis' top: the bar's upper end
+    ys, xs = np.nonzero(np.abs(img - top_colour).max(axis=-1) < 40)
+    y_top, x0, x1 = ys.min(), xs.min(), xs.max()
+    ink = _ink_rows(img, (x0 - 60, x1 + 80), (y_top - 70, y_top))
+    assert ink.size, "no title or label above the bar"
+    # from the bar's top upwards: the top label's upper half, then a clear gap, then the title
+    gaps = np.diff(ink[::-1] * -1)
+    assert gaps.max() >= 4, ink
+
+
+def test_the_readme_log_specular_example_shows_a_lobe(table5):
+    """`plot FILE -H 1.2 -c specular --log --scale lobe`: the lobe fills a good part of the view,
+    and the slice across the fibres (on the specular cone) is not empty."""
+    source, _ = plot.make_sources(table5, overlay=False)
+    settings = plot.LobeSettings(channel="specular", log=True, H=1.2)
+    areas = {}
+    for scale in ("global", "lobe"):
+        view = plot.LobeView(source, None, settings, resolution=24, slices=False, widgets=False, off_screen=True,
+                             window_size=SIZE, scale=scale)
+        try:
+            areas[scale] = covered(view, view.lobe_actor)[0].mean()
+        finally:
+            view.close()
+    assert areas["lobe"] > 0.015 and areas["lobe"] > 4 * areas["global"], areas
+    fig = plot.polar_slices(table5, overlay=False, theta_l=30.0, H=1.2, channel="specular", log=True)
+    across, along = (ax.get_lines()[0].get_ydata() for ax in fig.axes)
+    assert across.max() > 0.5 * along.max()

@@ -11,7 +11,7 @@ from fibertab_cli.main import cli
 pytest.importorskip("pyvista")
 image = pytest.importorskip("matplotlib.image")
 
-SMALL = ["--window-size", "400x260", "-r", "16"]
+SMALL = ["--window-size", "400x260", "--directions", "16", "-q"]
 
 
 def run(*args):
@@ -30,7 +30,7 @@ def test_screenshots_of_a_table_differ_with_the_height(small_table_path, tmp_pat
     for H in (0.0, 1.0):
         out = tmp_path / f"lobe-{H}.png"
         result = run("plot", small_table_path, "--theta-l", 30, "--phi-l", 10, "-H", H, "-c", "specular", "--log",
-                     "-s", out, *SMALL)
+                     "-o", out, *SMALL)
         assert result.exit_code == 0, result.output
         assert result.output.strip() == str(out)
         img = image.imread(out)[..., :3]
@@ -41,7 +41,7 @@ def test_screenshots_of_a_table_differ_with_the_height(small_table_path, tmp_pat
 
 def test_a_model_alone_needs_no_table(tmp_path):
     out = tmp_path / "model.png"
-    result = run("plot", "--model", "banks1994", "-p", "exponent=50", "--no-slices", "-s", out, *SMALL)
+    result = run("plot", "--model", "banks1994", "-p", "exponent=50", "--no-slices", "-o", out, *SMALL)
     assert result.exit_code == 0, result.output
     img = image.imread(out)[..., :3]
     assert img.std() > 0.05
@@ -60,26 +60,26 @@ def test_a_model_alone_needs_no_table(tmp_path):
     (["--model", "hast2006", "--no-overlay"], "needs a table FILE"),
 ])
 def test_usage_errors_exit_2(args, message, tmp_path):
-    result = run("plot", *args, "-s", tmp_path / "x.png")
+    result = run("plot", *args, "-o", tmp_path / "x.png")
     assert result.exit_code == 2
     assert message in result.output
     assert not (tmp_path / "x.png").exists()
 
 
 def test_a_table_shows_its_own_quantity(small_table_path, tmp_path):
-    result = run("plot", small_table_path, "--quantity", "brdf", "-s", tmp_path / "x.png")
+    result = run("plot", small_table_path, "--quantity", "brdf", "-o", tmp_path / "x.png")
     assert result.exit_code == 2 and "quantity it stores" in result.output
 
 
 def test_file_errors_exit_1(small_table_path, tmp_path):
-    result = run("plot", tmp_path / "missing.exr", "-s", tmp_path / "x.png")
+    result = run("plot", tmp_path / "missing.exr", "-o", tmp_path / "x.png")
     assert result.exit_code == 1 and result.output.startswith("Error: ")
     existing = tmp_path / "there.png"
     existing.write_bytes(b"keep")
-    result = run("plot", small_table_path, "-s", existing, *SMALL)
+    result = run("plot", small_table_path, "-o", existing, *SMALL)
     assert result.exit_code == 1 and "--force" in result.output
     assert existing.read_bytes() == b"keep"
-    result = run("plot", small_table_path, "-s", existing, "-f", *SMALL)
+    result = run("plot", small_table_path, "-o", existing, "-f", *SMALL)
     assert result.exit_code == 0 and existing.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -89,4 +89,4 @@ def test_no_display_means_a_clear_error_not_a_window(small_table_path, monkeypat
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     result = run("plot", small_table_path)
     assert result.exit_code == 1
-    assert "no display" in result.output and "--screenshot" in result.output
+    assert "no display" in result.output and "-o PNG" in result.output

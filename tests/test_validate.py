@@ -78,20 +78,20 @@ def test_other_tables_match_their_headers(kind, runtime):
 def test_a_header_that_lies_fails(edit, small_table_path, tmp_path, run):
     liar = _write_with_header(tmp_path / "liar.exr", small_table_path, edit)
     assert not validate(liar, points=200, samples=200).matches_header
-    r = run("validate", liar, "-n", "200", "--samples", "200")
+    r = run("validate", liar, "--points", "200", "--samples", "200")
     assert r.exit_code == 1
     assert "does not match its own header at the sample points" in r.output
     assert "does NOT match" in r.output
 
 
 def test_cli_report(small_table_path, run):
-    r = run("validate", small_table_path, "-n", "2000", "--samples", "100", "--seed", "5")
+    r = run("validate", small_table_path, "--points", "2000", "--samples", "100", "--seed", "5")
     assert r.exit_code == 0, r.output
     for needle in ("hast2006", "exponent=20.0", "12 x 12 x 12 x 12 x 5", "at the samples",
                    "between the samples", "RMS/peak", "max/peak", "diffuse", "specular", "matches its header"):
         assert needle in r.output, needle
-    j = json.loads(run("validate", small_table_path, "-n", "2000", "--samples", "100", "--seed", "5",
-                       "--json").output)
+    j = json.loads(run("validate", small_table_path, "--points", "2000", "--samples", "100", "--seed", "5",
+                       "--json").stdout)
     assert j["matches_header"] and j["between"]["points"] == 2000 and j["seed"] == 5
     d = j["between"]["channels"][0]
     assert d["channel"] == "diffuse" and d["rms_rel"] == pytest.approx(d["rms_abs"] / d["peak"])
@@ -105,7 +105,7 @@ def test_cli_errors(run, tmp_path, small_table_path):
     assert r.exit_code == 1 and "Error:" in r.output and "not an OpenEXR file" in r.output
     r = run("validate", small_table_path, "--tolerance", "2")
     assert r.exit_code == 2
-    r = run("validate", small_table_path, "-n", "0")
+    r = run("validate", small_table_path, "--points", "0")
     assert r.exit_code == 2
 
 

@@ -84,7 +84,7 @@ def check_output(path: Path, force: bool, option: str = "-o", suffixes: Sequence
         raise click.UsageError(f"{option} '{path}': {what or 'the file'} is {' or '.join(suffixes)}, but the name ends in "
                                f"'{path.suffix or '(nothing)'}'; rename it, or give --force to write it anyway")
     if not folder.is_dir():
-        raise click.ClickException(f"cannot write '{path}': the folder '{folder}' does not exist")
+        raise click.ClickException(f"cannot write '{path}': the output folder '{folder}' does not exist")
     if path.is_dir():
         raise click.ClickException(f"cannot write '{path}': it is a folder")
     if path.exists() and not force:
@@ -144,15 +144,20 @@ class Phases:
         self.label, self.t0 = label, time.perf_counter()
         if self.quiet:
             return lambda n: None
-        if total is None or not sys.stderr.isatty():
-            click.echo(f"{label}" + ("" if total is None else f": {total} ...") + ("" if total is not None else " ..."),
-                       err=True)
+        if not sys.stderr.isatty():
+            click.echo(f"{label}: {total} ..." if total is not None else f"{label} ...", err=True)
+            return lambda n: None
+        if total is None:  # work of unknown length: the seconds so far, once a second
+            self._ticker = _Ticker(label)
             return lambda n: None
         self.bar = click.progressbar(length=total, label=label, file=sys.stderr, show_eta=True, show_percent=True)
         self.bar.__enter__()
         return self.bar.update
 
     def close(self, failed: bool = False) -> None:
+        if getattr(self, "_ticker", None) is not None:
+            self._ticker.stop()
+            self._ticker = None
         if self.bar is not None:
             self.bar.__exit__(None, None, None)
             self.bar = None
@@ -160,8 +165,42 @@ class Phases:
             click.echo(f"{self.label}: done in {time.perf_counter() - self.t0:.1f} s", err=True)
         self.label = ""
 
+    def run(self, label: str, work: Callable[[], Any]) -> Any:
+        """Do ``work()`` as one phase of unknown length (a ticking line on a terminal)."""
+        self.start(label)
+        try:
+            out = work()
+        except BaseException:
+            self.close(failed=True)
+            raise
+        self.close()
+        return out
+
     def __enter__(self) -> "Phases":
         return self
 
     def __exit__(self, exc_type: Any, *rest: Any) -> None:
         self.close(failed=exc_type is not None)
+
+
+class _Ticker:
+    """``label ... 12 s`` on a terminal's stderr, rewritten once a second from a daemon thread."""
+
+    def __init__(self, label: str) -> None:
+        import threading
+
+        self.label, self.t0 = label, time.perf_counter()
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._tick, daemon=True)
+        self.thread.start()
+
+    def _tick(self) -> None:
+        while not self.done.wait(1.0):
+            sys.stderr.write(f"\r{self.label} ... {time.perf_counter() - self.t0:.0f} s")
+            sys.stderr.flush()
+
+    def stop(self) -> None:
+        self.done.set()
+        self.thread.join()
+        sys.stderr.write("\r\033[K")
+        sys.stderr.flush()

@@ -13,8 +13,7 @@ from typing import Any
 import click
 
 from fibertab.errors import FibertabError, ParameterError
-
-CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+from fibertab_cli.common import CONTEXT, Phases, check_output, fail, require
 CHANNELS = ("diffuse", "specular", "sum")  # fibertab.plot.CHANNELS, without importing it for --help
 
 
@@ -49,18 +48,18 @@ def _has_display() -> bool:
 @click.command("plot", context_settings=CONTEXT)
 @click.argument("file", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-m", "--model", metavar="MODEL",
-              help="Overlay this model, evaluated directly, as a wireframe; without FILE, plot it alone. "
-                   "Default: the model named in the table.")
+              help="Overlay this model, evaluated directly, as a wireframe; without FILE, plot it alone.  "
+                   "[default: the model named in the table]")
 @click.option("-p", "--param", "params", multiple=True, metavar="NAME=VALUE",
               help="A parameter of the overlaid (or plotted) model, e.g. -p exponent=50 (see `fibertab models`).")
 @click.option("--quantity", type=click.Choice(["intensity", "brdf"]),
-              help="What a model alone shows (default intensity); a table's is its own.")
+              help="What a model alone shows; a table shows its own.  [default: intensity]")
 @click.option("--theta-l", type=float, default=30.0, show_default=True,
               help="Light inclination θ_L in degrees, in (−90, 90): asin(L·T).")
 @click.option("--phi-l", type=float, default=0.0, show_default=True,
               help="Light azimuth φ_L in degrees, in (−90, 90), from N towards B.")
 @click.option("-H", "--height", type=float,
-              help="Climbing height H in [0, √3] (5-D tables, hast2006). Default: 0, or a 4-D table's H.")
+              help="Climbing height H in [0, √3] (5-D tables, hast2006).  [default: 0, or a 4-D table's H]")
 @click.option("-c", "--channel", type=click.Choice(CHANNELS), default="sum", show_default=True,
               help="The lobe: one channel, or kd·diffuse + ks·specular.")
 @click.option("--kd", type=float, default=1.0, show_default=True, help="Weight of the diffuse channel in the sum.")
@@ -72,17 +71,19 @@ def _has_display() -> bool:
               help="The polar slices across and along the fibres beside the 3-D view.")
 @click.option("--scale", default="global", show_default=True, callback=_scale, metavar="global|lobe|NUMBER",
               help="Radius 1 is: the channel's largest value (global), this lobe's maximum (lobe), or NUMBER.")
-@click.option("-r", "--resolution", type=click.IntRange(3, 400), default=48, show_default=True,
+@click.option("--directions", "resolution", type=click.IntRange(3, 400), default=48, show_default=True, metavar="N",
               help="View directions per axis (θ_V, φ_E) of the lobe.")
-@click.option("-s", "--screenshot", type=click.Path(dir_okay=False, path_type=Path), metavar="PNG",
-              help="Render off-screen to this PNG file and exit, instead of opening a window.")
+@click.option("-o", "--output", "--screenshot", "screenshot", type=click.Path(dir_okay=False, path_type=Path),
+              metavar="PNG", help="Render off-screen to this PNG file (without the window's sliders and buttons) "
+                                  "and exit, instead of opening a window.")
 @click.option("--window-size", default="1280x720", show_default=True, callback=_window_size, metavar="WxH",
               help="Window (and picture) size in pixels.")
-@click.option("-f", "--force", is_flag=True, help="Overwrite an existing PNG.")
+@click.option("-f", "--force", is_flag=True, help="Overwrite an existing PNG; allow a name not ending in .png.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def command(file: Path | None, model: str | None, params: tuple[str, ...], quantity: str | None,
             theta_l: float, phi_l: float, height: float | None, channel: str, kd: float, ks: float, log: bool,
             overlay: bool, slices: bool, scale: float | str, resolution: int, screenshot: Path | None,
-            window_size: tuple[int, int], force: bool) -> None:
+            window_size: tuple[int, int], force: bool, quiet: bool) -> None:
     """Plot the lobe of the table FILE, or of a model (--model MODEL without FILE).
 
     The lobe is the chosen channel over all view directions for one light (θ_L, φ_L) and one
@@ -92,14 +93,16 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
 
     \b
     fibertab plot silk.exr                         # interactive window
-    fibertab plot silk.exr -H 1.2 -c specular --log --screenshot lobe.png
+    fibertab plot silk.exr -H 1.2 -c specular --log --scale lobe -o lobe.png
     fibertab plot --model hast2006 -p exponent=50  # a model alone, no table
     """
+    require("plot", [("pyvista", "pyvista"), ("matplotlib", "matplotlib")])
     import fibertab
     from fibertab import plot
-    from fibertab.exrio import check_writable
-    from fibertab_cli.main import _fail, _parse_param
+    from fibertab.exrio import read_header
+    from fibertab_cli.main import _parse_param
 
+    phases = Phases(quiet)
     try:
         if file is None and model is None:
             raise ParameterError("give a table FILE, or --model MODEL to plot a model alone")
@@ -107,22 +110,29 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
             raise ParameterError("--no-overlay needs a table FILE: a model alone has nothing overlaid")
         if file is not None and quantity is not None:
             raise ParameterError("--quantity applies to a model alone; a table shows the quantity it stores")
-        table = fibertab.load(file) if file is not None else None
+        if file is not None:
+            read_header(file)  # a missing, foreign or damaged file is refused before any progress shows
+        if screenshot is None and not _has_display():
+            raise plot.PlotError("no display for an interactive window (DISPLAY is not set); "
+                                 "use -o PNG to render off-screen")
+    except FibertabError as exc:
+        raise fail(exc) from None
+    if screenshot is not None:
+        check_output(screenshot, force, "-o", suffixes=(".png",), what="a screenshot")
+    try:
+        table = phases.run(f"reading {file}", lambda: fibertab.load(file)) if file is not None else None
         target = fibertab.get_model(model) if model is not None else fibertab.get_model(table.model)
         values: dict[str, Any] = dict(_parse_param(target, p) for p in params)
-        if screenshot is not None:
-            check_writable(screenshot, force)
-        elif not _has_display():
-            raise plot.PlotError("no display for an interactive window (DISPLAY is not set); "
-                                 "use --screenshot PNG to render off-screen")
         options: dict[str, Any] = dict(
             model=model, params=values or None, quantity=quantity, overlay=overlay, theta_l=theta_l,
             phi_l=phi_l, H=height, channel=channel, weights=(kd, ks), log=log, slices=slices, scale=scale,
             resolution=resolution, window_size=window_size)
         if screenshot is not None:
-            path = plot.screenshot(screenshot, table, **options)
+            path = phases.run(f"rendering the lobe off-screen ({resolution}x{resolution} view directions)",
+                              lambda: plot.screenshot(screenshot, table, overwrite=force, **options))
             click.echo(str(path))
         else:
-            plot.plot(table, **options)
+            view = phases.run("building the lobe view", lambda: plot.lobe_view(table, **options))
+            view.show()
     except FibertabError as exc:
-        raise _fail(exc) from None
+        raise fail(exc) from None
