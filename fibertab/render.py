@@ -552,7 +552,7 @@ class Difference:
 #: the figure's difference rows: what varying topology adds to Poulin–Fournier, and what the map adds
 DIFFERENCES: tuple[Difference, ...] = (
     Difference("hast2006-poulin1990", "hast2006", "poulin1990", "Varying topology - P-F",
-               "0 on the outer equator (H = 0);\nthe climbing fibres change the\nhighlight on the inner side"),
+               "0 on the outer equator (H = 0);\nwhere the fibres climb, the\nhighlight dims and moves"),
     Difference("map-nomap", "hast2006+map", "hast2006", "Map - no map",
                "H + 0.5 b - 0.25: the map's\ntexture, clamped at 0 and sqrt 3"),
 )

@@ -243,3 +243,101 @@ def test_png_figure_shows_the_panels_and_labels(result, tmp_path):
     # labels: dark text in the left margin, next to each row
     margin = img[:, :150].min(axis=-1)
     assert (margin < 100).sum() > 200
+
+
+# --- the figure: one exposure, difference rows, the wrap ---------------------------------------
+
+
+def _figure_pixels(result):
+    return np.asarray(rd.figure(result).convert("RGB")).astype(np.int16)
+
+
+def test_one_exposure_keeps_every_row_below_white(result):
+    img = _figure_pixels(result)
+    e = rd.figure_exposure(result)
+    covered = result.scene.hits.mask.any(axis=-1)
+    assert e * result.image[:, :, covered].max() == pytest.approx(rd.AUTO_WHITE)
+    for i in range(4):
+        for j in range(2):
+            x, y = rd.panel_origin(i, j, (128, 104))
+            panel = img[y:y + 104, x:x + 128]
+            assert panel.max() < 255, result.rows[i].key  # no row is blown out, Banks' included
+            assert panel.max() > 150  # and each shows its highlight
+
+
+def test_the_difference_rows_show_where_varying_topology_and_the_map_differ(result, scene):
+    img = _figure_pixels(result)
+    nr = len(result.rows)
+    covered = scene.hits.mask.any(axis=-1)
+    interior = _interior(covered) & ~rd.wrap_lines(scene)  # the wrap line is dotted over the colours
+    v = np.abs(_pixels(scene, scene.hits.v))
+    for k, diff in enumerate(rd.DIFFERENCES):
+        delta = rd.difference(result, diff)
+        for j in range(2):
+            x, y = rd.panel_origin(nr + k, j, (128, 104))
+            panel = img[y:y + 104, x:x + 128]
+            off_white = np.abs(panel - 247).max(axis=-1) > 30
+            strong = np.abs(delta[j]) > 0.25 * np.abs(delta[:, covered]).max()
+            # where the rows differ, the panel is coloured; red where the minuend is brighter, blue where darker
+            assert off_white[strong & interior].mean() > 0.9
+            red = panel[..., 0] - panel[..., 2]
+            assert np.all(red[strong & interior & (delta[j] > 0)] > 0)
+            assert np.all(red[strong & interior & (delta[j] < 0)] < 0)
+            # off the torus: grey
+            assert np.all(panel[~covered] == rd.DIFFERENCE_BACKGROUND)
+    # varying topology equals Poulin–Fournier where the fibres lie flat (the outer equator, H = 0)
+    vt_pf = rd.difference(result, rd.DIFFERENCES[0])
+    flat = interior & (v < 0.15)
+    assert flat.any() and np.abs(vt_pf[:, flat]).max() < 0.05 * np.abs(vt_pf[:, covered]).max()
+    # the colour bar beside each difference row runs from red (top) to blue (bottom)
+    x, y = rd.panel_origin(nr, 1, (128, 104))
+    bar = img[y + 6:y + 104 - 6, x + 128 + 10 + 7]
+    assert bar[0, 0] > bar[0, 2] and bar[-1, 2] > bar[-1, 0]
+
+
+def test_the_wrap_line_is_drawn_where_H_returns_from_sqrt3_to_0(result, scene):
+    (v0,) = rd.wrap_angles()
+    c = (rd.TORUS_RADIUS_RATIO + np.cos(v0)) / (rd.TORUS_RADIUS_RATIO + 1.0)
+    assert c == pytest.approx(0.5)  # the first climb completes where the width per fibre has halved
+    line = rd.wrap_lines(scene)
+    v = np.abs(_pixels(scene, scene.hits.v))
+    assert line.sum() > 40 and np.all(np.abs(v[line] - v0) < 0.12)
+    img = _figure_pixels(result)
+    x, y = rd.panel_origin(len(result.rows), 0, (128, 104))
+    panel = img[y:y + 104, x:x + 128]
+    dark = (panel.max(axis=-1) == 0)
+    assert dark[line].mean() > 0.3 and not dark[~line].any()
+
+
+def test_the_crease_at_the_wrap_is_the_models_not_the_renderers(scene):
+    """MODEL.md §6.2 with §5.2: H jumps from √3 to 0 where a climb completes, and H = 0 and H = √3
+    are the same flat layer, so without a map the shading is continuous there but its slope
+    along the tube changes (a crease); with a map, H_eff = clamp(H + m) is clamped, not wrapped,
+    so the shading jumps. The reference model itself shows both."""
+    from fibertab.frame import tbn_from_tangent_normal, to_fibre_frame
+    from fibertab.topology import effective_height, torus_height
+
+    model = get_model("hast2006")
+    params = model.params_type()
+    (v0,) = rd.wrap_angles()
+    eps = np.array([-2e-3, -1e-4, 1e-4, 2e-3])
+    u = np.full_like(eps, -np.pi / 2 + 0.3)
+    v = v0 + eps
+    tbn = tbn_from_tangent_normal(scene.torus.fibre_tangent(u, v), scene.torus.normal(u, v))
+    world = scene.camera.basis.T @ (np.array(rd.DEFAULT_LIGHTS[1]) / np.linalg.norm(rd.DEFAULT_LIGHTS[1]))
+    tl, pl = angles(to_fibre_frame(world, tbn))
+    tv, pe = angles(to_fibre_frame(scene.camera.view, tbn))
+
+    def radiance(H):
+        d, s = model.evaluate(tl, pl, tv, pe, H, params=params)
+        return 0.36 * d + 0.9 * s
+
+    H = torus_height(v)
+    assert H[1] > 1.72 and H[2] < 0.03  # the wrap
+    i = radiance(H)
+    slope_before, slope_after = (i[1] - i[0]) / (eps[1] - eps[0]), (i[3] - i[2]) / (eps[3] - eps[2])
+    assert abs(i[2] - i[1]) < 0.01 * abs(i[3] - i[0]) + 1e-4  # continuous ...
+    assert abs(slope_after - slope_before) > 0.5 * abs(slope_before)  # ... with a crease
+    texel = np.full_like(v, 0.2)  # m = −0.15: √3 − 0.15 before the wrap, clamped to 0 after it
+    i_map = radiance(effective_height(H, texel))
+    assert abs(i_map[2] - i_map[1]) > 20 * abs(i[2] - i[1])  # a step
