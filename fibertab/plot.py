@@ -787,7 +787,7 @@ class PolarSlices:
     θ_V = −θ_L, where it crosses the cone.
     """
 
-    PLANES = ("across the fibres: on the specular cone θ_V = −θ_L, angle φ_E",
+    PLANES = ("across the fibres, on the cone θ_V = −θ_L: angle φ_E",
               "along the fibres: N–T plane (φ_E = 0), angle θ_V")
 
     def __init__(self, fig: Any, source: LobeSource, overlay: LobeSource | None = None, n: int = 181) -> None:

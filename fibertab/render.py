@@ -51,7 +51,7 @@ __all__ = [
     "ROWS", "MODELS_NEEDED", "DEFAULT_LIGHTS", "Row", "Settings", "Scene", "Shader", "TableShader",
     "DirectShader", "Render", "RowDifference", "export_tables", "check_tables", "render", "compare",
     "interpolation_error", "error_table", "error_bound", "row_notes", "to_srgb8", "figure", "panel_origin", "write_png", "write_exr", "exr_attributes",
-    "DIFFERENCES", "Difference", "difference", "figure_exposure", "diverging", "wrap_angles", "wrap_lines",
+    "DIFFERENCES", "Difference", "difference", "figure_exposure", "figure_size", "diverging", "wrap_angles", "wrap_lines",
 ]
 
 Array = NDArray[np.float64]
@@ -654,6 +654,15 @@ def panel_origin(row: int, column: int, panel: tuple[int, int], title: bool = Fa
     return FIGURE_LEFT + column * (w + FIGURE_GAP), top + row * (h + FIGURE_GAP)
 
 
+def figure_size(panel: tuple[int, int], rows: int, columns: int, differences: int = len(DIFFERENCES),
+                title: bool = False) -> tuple[int, int]:
+    """(width, height) in pixels of a :func:`figure` of ``rows`` shading and ``differences`` difference rows."""
+    w, h = panel
+    x_end, y_end = panel_origin(rows + differences - 1, columns - 1, panel, title)
+    caption_lines = 3 if differences else 1
+    return x_end + w + FIGURE_GAP + (FIGURE_RIGHT if differences else 0), y_end + h + 24 + 15 * caption_lines
+
+
 def difference_panel(result: Render, diff: Difference, column: int, scale: float,
                      wrap: NDArray[np.bool_] | None = None) -> NDArray[np.uint8]:
     """One difference panel as 8-bit RGB: false colours of Δ / ``scale``, grey off the torus, the wrap line dark."""
@@ -688,10 +697,9 @@ def figure(result: Render, *, exposure: float | None = None, title: str | None =
     nd = len(differences)
     scale_e = figure_exposure(result, exposure)
     font, small = _font(15), _font(12)
-    x_end, y_end = panel_origin(nr + nd - 1, nc - 1, (w, h), title is not None)
+    _, y_end = panel_origin(nr + nd - 1, nc - 1, (w, h), title is not None)
     caption = _caption(result, scale_e, exposure is None, differences)
-    img = Image.new("RGB", (x_end + w + FIGURE_GAP + (FIGURE_RIGHT if nd else 0),
-                            y_end + h + 24 + 15 * len(caption)), (250, 250, 248))
+    img = Image.new("RGB", figure_size((w, h), nr, nc, nd, title is not None), (250, 250, 248))
     draw = ImageDraw.Draw(img)
     ink, faint = (20, 20, 24), (90, 90, 96)
     if title is not None:
