@@ -14,7 +14,16 @@ under two lighting conditions. This module renders that grid from fibertab's own
   :class:`DirectShader` evaluates the model itself (its OpenCL kernel or the NumPy reference);
 * :func:`render` shades every panel: radiance = E·(k_d I_d + k_s I_s) + ambient·k_d per
   colour channel (MODEL.md §7: the intensities already hold the cosine), averaged over each
-  pixel's rays.
+  pixel's rays;
+* :func:`figure` lays the panels out at one exposure for every row (the brightest pixel just
+  below white), then the difference rows (:data:`DIFFERENCES`: varying topology minus
+  Poulin–Fournier, map minus no map) in diverging false colours with their scales, with the
+  line where the climb wraps from √3 back to 0 (:func:`wrap_lines`) dotted.
+
+At that line the shading is continuous (H = 0 and H = √3 are the same flat layer, MODEL.md
+§5.2) but creased: H(v) of §6.2 reaches √3 with a finite slope and leaves 0 with a steep one,
+so the slope of the shading along the tube jumps there, in the model itself, not the renderer.
+With a map the shading steps there, because H + m is clamped, not wrapped (§6.1).
 
 The renderer is local: no cast shadows between parts of the torus and no interreflection,
 like the poster's. Rows 2–4 share the fibre geometry (Poulin–Fournier with adjacent cylinders

@@ -211,6 +211,13 @@ def test_one_meaning_per_flag(run):
                 meaning.setdefault(flag, set()).add(p.name)
     shared = {flag: names for flag, names in meaning.items() if len(names) > 1}
     assert shared == {}, shared
+    # and the same words: -r counts samples on a table's angle axes, -n is the specular exponent
+    words = {"-r": "angle axis", "-n": "exponent", "-H": "H", "--theta-l": "degrees"}
+    for name, command in cli.commands.items():
+        for p in command.params:
+            for flag in getattr(p, "opts", ()):
+                if flag in words:
+                    assert words[flag] in (p.help or ""), (name, flag, p.help)
     # the vocabulary is documented once, in the group's help
     text = run("--help").output
     for flag in ("-o, --output", "-f, --force", "--force-size", "-n, --exponent", "-r, --resolution", "--theta-l"):

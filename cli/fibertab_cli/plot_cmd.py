@@ -73,7 +73,7 @@ def _has_display() -> bool:
               help="Radius 1 is: the channel's largest value (global), this lobe's maximum (lobe), or NUMBER.")
 @click.option("--directions", "resolution", type=click.IntRange(3, 400), default=48, show_default=True, metavar="N",
               help="View directions per axis (θ_V, φ_E) of the lobe.")
-@click.option("-o", "--output", "--screenshot", "screenshot", type=click.Path(dir_okay=False, path_type=Path),
+@click.option("-o", "--output", "--screenshot", "output", type=click.Path(dir_okay=False, path_type=Path),
               metavar="PNG", help="Render off-screen to this PNG file (without the window's sliders and buttons) "
                                   "and exit, instead of opening a window.")
 @click.option("--window-size", default="1280x720", show_default=True, callback=_window_size, metavar="WxH",
@@ -82,7 +82,7 @@ def _has_display() -> bool:
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def command(file: Path | None, model: str | None, params: tuple[str, ...], quantity: str | None,
             theta_l: float, phi_l: float, height: float | None, channel: str, kd: float, ks: float, log: bool,
-            overlay: bool, slices: bool, scale: float | str, resolution: int, screenshot: Path | None,
+            overlay: bool, slices: bool, scale: float | str, resolution: int, output: Path | None,
             window_size: tuple[int, int], force: bool, quiet: bool) -> None:
     """Plot the lobe of the table FILE, or of a model (--model MODEL without FILE).
 
@@ -112,13 +112,13 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
             raise ParameterError("--quantity applies to a model alone; a table shows the quantity it stores")
         if file is not None:
             read_header(file)  # a missing, foreign or damaged file is refused before any progress shows
-        if screenshot is None and not _has_display():
+        if output is None and not _has_display():
             raise plot.PlotError("no display for an interactive window (DISPLAY is not set); "
                                  "use -o PNG to render off-screen")
     except FibertabError as exc:
         raise fail(exc) from None
-    if screenshot is not None:
-        check_output(screenshot, force, "-o", suffixes=(".png",), what="a screenshot")
+    if output is not None:
+        check_output(output, force, "-o", suffixes=(".png",), what="a screenshot")
     try:
         table = phases.run(f"reading {file}", lambda: fibertab.load(file)) if file is not None else None
         target = fibertab.get_model(model) if model is not None else fibertab.get_model(table.model)
@@ -127,9 +127,9 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
             model=model, params=values or None, quantity=quantity, overlay=overlay, theta_l=theta_l,
             phi_l=phi_l, H=height, channel=channel, weights=(kd, ks), log=log, slices=slices, scale=scale,
             resolution=resolution, window_size=window_size)
-        if screenshot is not None:
+        if output is not None:
             path = phases.run(f"rendering the lobe off-screen ({resolution}x{resolution} view directions)",
-                              lambda: plot.screenshot(screenshot, table, overwrite=force, **options))
+                              lambda: plot.screenshot(output, table, overwrite=force, **options))
             click.echo(str(path))
         else:
             view = phases.run("building the lobe view", lambda: plot.lobe_view(table, **options))
