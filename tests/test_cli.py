@@ -254,3 +254,12 @@ def test_the_size_is_checked_before_any_work(run, tmp_path, monkeypatch):
     assert r.exit_code == 1 and "6 x" not in r.output and "needs about" in r.output
     r = run("export", "-o", out, "-r", "6", "--heights", "3", "--force-size", "-q")
     assert r.exit_code == 0 and out.exists()
+
+
+def test_validate_shows_progress_and_refuses_bad_files_in_one_line(run, small_table_path, tmp_path):
+    r = run("validate", small_table_path, "--points", "500", "--samples", "50")
+    assert r.exit_code == 0
+    assert "validating" in r.stderr and "done in" in r.stderr and "validating" not in r.stdout
+    assert "validating" not in run("validate", small_table_path, "--points", "500", "-q").stderr
+    r = run("validate", tmp_path / "missing.exr")
+    assert r.exit_code == 1 and len(r.output.splitlines()) == 1 and "does not exist" in r.output

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
-
-from fibertab_cli.main import cli
 
 pytest.importorskip("pyvista")
 image = pytest.importorskip("matplotlib.image")
@@ -14,18 +11,14 @@ image = pytest.importorskip("matplotlib.image")
 SMALL = ["--window-size", "400x260", "--directions", "16", "-q"]
 
 
-def run(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
-
-
-def test_help_lists_the_options():
+def test_help_lists_the_options(run):
     result = run("plot", "-h")
     assert result.exit_code == 0
     for option in ("--screenshot", "--theta-l", "--phi-l", "--height", "--channel", "--log", "--model"):
         assert option in result.output
 
 
-def test_screenshots_of_a_table_differ_with_the_height(small_table_path, tmp_path):
+def test_screenshots_of_a_table_differ_with_the_height(run, small_table_path, tmp_path):
     pictures = []
     for H in (0.0, 1.0):
         out = tmp_path / f"lobe-{H}.png"
@@ -39,7 +32,7 @@ def test_screenshots_of_a_table_differ_with_the_height(small_table_path, tmp_pat
     assert np.mean(np.abs(pictures[0] - pictures[1]).max(axis=-1) > 0.1) > 0.01
 
 
-def test_a_model_alone_needs_no_table(tmp_path):
+def test_a_model_alone_needs_no_table(run, tmp_path):
     out = tmp_path / "model.png"
     result = run("plot", "--model", "banks1994", "-p", "exponent=50", "--no-slices", "-o", out, *SMALL)
     assert result.exit_code == 0, result.output
@@ -59,19 +52,19 @@ def test_a_model_alone_needs_no_table(tmp_path):
     (["--model", "hast2006", "--window-size", "10x10"], "[64, 8192]"),
     (["--model", "hast2006", "--no-overlay"], "needs a table FILE"),
 ])
-def test_usage_errors_exit_2(args, message, tmp_path):
+def test_usage_errors_exit_2(run, args, message, tmp_path):
     result = run("plot", *args, "-o", tmp_path / "x.png")
     assert result.exit_code == 2
     assert message in result.output
     assert not (tmp_path / "x.png").exists()
 
 
-def test_a_table_shows_its_own_quantity(small_table_path, tmp_path):
+def test_a_table_shows_its_own_quantity(run, small_table_path, tmp_path):
     result = run("plot", small_table_path, "--quantity", "brdf", "-o", tmp_path / "x.png")
     assert result.exit_code == 2 and "quantity it stores" in result.output
 
 
-def test_file_errors_exit_1(small_table_path, tmp_path):
+def test_file_errors_exit_1(run, small_table_path, tmp_path):
     result = run("plot", tmp_path / "missing.exr", "-o", tmp_path / "x.png")
     assert result.exit_code == 1 and result.output.startswith("Error: ")
     existing = tmp_path / "there.png"
@@ -83,10 +76,25 @@ def test_file_errors_exit_1(small_table_path, tmp_path):
     assert result.exit_code == 0 and existing.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_no_display_means_a_clear_error_not_a_window(small_table_path, monkeypatch):
+def test_no_display_means_a_clear_error_not_a_window(run, small_table_path, monkeypatch):
     monkeypatch.setattr("sys.platform", "linux")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     result = run("plot", small_table_path)
     assert result.exit_code == 1
     assert "no display" in result.output and "-o PNG" in result.output
+
+
+def test_progress_on_stderr_and_checks_before_any_work(run, small_table_path, tmp_path, monkeypatch):
+    out = tmp_path / "lobe.png"
+    r = run("plot", small_table_path, "-o", out, *[a for a in SMALL if a != "-q"])
+    assert r.exit_code == 0 and r.stdout.strip() == str(out)
+    assert "rendering the lobe off-screen" in r.stderr and "done in" in r.stderr
+    r = run("plot", small_table_path, "-o", tmp_path / "lobe.exr", *SMALL)
+    assert r.exit_code == 2 and "a screenshot is .png" in r.output and len(r.output.splitlines()) == 1
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pyvista" else real(name, *a))
+    r = run("plot", small_table_path, "-o", tmp_path / "x.png")
+    assert r.exit_code == 1 and "needs pyvista" in r.output and len(r.output.splitlines()) == 1
