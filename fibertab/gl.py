@@ -37,7 +37,12 @@ from fibertab.errors import FibertabError, ParameterError
 #: texels per row of the data texture (unless GL_MAX_TEXTURE_SIZE is smaller)
 DEFAULT_WIDTH = 8192
 INCLUDE = "fibertab.glsl"
-_INCLUDE_LINE = re.compile(r'^[ \t]*#[ \t]*include[ \t]+["<]fibertab\.glsl[">][ \t]*$', re.MULTILINE)
+# the include line, optionally followed by a // or /* */ comment (as the README prints it)
+_INCLUDE_LINE = re.compile(r'^[ \t]*#[ \t]*include[ \t]+["<]fibertab\.glsl[">][ \t]*(//[^\n]*|/\*.*?\*/[ \t]*)?$',
+                           re.MULTILINE)
+#: texel types of the data texture: 32-bit floats, or half floats (half the memory; lossless for
+#: tables exported with --precision half)
+DTYPES = {"f4": np.float32, "f2": np.float16}
 
 
 class GLError(FibertabError, RuntimeError):
@@ -105,8 +110,14 @@ class Layout:
 class GLTable:
     """A table uploaded to moderngl textures; :meth:`bind` makes it the one a program looks up."""
 
-    def __init__(self, ctx: Any, table: Any, *, width: int | None = None, rows: int | None = None) -> None:
+    def __init__(self, ctx: Any, table: Any, *, width: int | None = None, rows: int | None = None,
+                 dtype: str = "auto") -> None:
         lim = limits(ctx)
+        if dtype == "auto":
+            dtype = "f2" if table.meta.get("pixel_type") == "float16" else "f4"
+        if dtype not in DTYPES:
+            raise ParameterError(f"unknown texel type {dtype!r}; choose one of: auto, {', '.join(DTYPES)}")
+        self.dtype = dtype
         data = np.ascontiguousarray(table.data, dtype=np.float32)
         dims = data.shape[:-1]
         if len(dims) not in (4, 5):
@@ -117,9 +128,9 @@ class GLTable:
         self.layout = Layout.plan(math.prod(dims), lim["max_texture_size"], lim["max_array_texture_layers"],
                                   width, rows)
         lay = self.layout
-        texels = np.zeros((lay.width * lay.rows * lay.layers, 2), dtype=np.float32)
+        texels = np.zeros((lay.width * lay.rows * lay.layers, 2), dtype=DTYPES[dtype])
         texels[:lay.cells] = data.reshape(-1, 2)
-        self.data = ctx.texture_array((lay.width, lay.rows, lay.layers), 2, texels.tobytes(), dtype="f4")
+        self.data = ctx.texture_array((lay.width, lay.rows, lay.layers), 2, texels.tobytes(), dtype=dtype)
         axes = np.zeros((len(dims), n_max), dtype=np.float32)
         for k, a in enumerate(table.axes):
             axes[k, :a.count] = a.samples
@@ -136,7 +147,8 @@ class GLTable:
     @property
     def nbytes(self) -> int:
         lay = self.layout
-        return lay.width * lay.rows * lay.layers * 8 + self.axes.width * self.axes.height * 4
+        texel = 2 * np.dtype(DTYPES[self.dtype]).itemsize
+        return lay.width * lay.rows * lay.layers * texel + self.axes.width * self.axes.height * 4
 
     def bind(self, program: Any, data_unit: int = 0, axes_unit: int = 1) -> None:
         """Bind the textures to the given units and set the ``ft_*`` uniforms of ``program``."""
@@ -144,7 +156,8 @@ class GLTable:
         self.axes.use(location=axes_unit)
         values: dict[str, Any] = {"ft_data": data_unit, "ft_axes": axes_unit, "ft_dims": self.dims,
                                   "ft_width": self.layout.width, "ft_rows": self.layout.rows,
-                                  "ft_count": self.count, "ft_stride": self.stride}
+                                  "ft_count": self.count, "ft_stride": self.stride,
+                                  "ft_brdf": int(self.table.quantity == "brdf")}
         for name, v in values.items():
             if name not in program:  # a uniform the shader does not use is optimised away
                 continue
@@ -158,14 +171,18 @@ class GLTable:
         self.axes.release()
 
 
-def upload(ctx: Any, table: Any, *, width: int | None = None, rows: int | None = None) -> GLTable:
+def upload(ctx: Any, table: Any, *, width: int | None = None, rows: int | None = None,
+           dtype: str = "auto") -> GLTable:
     """Upload ``table`` (a :class:`~fibertab.table.Table`) to textures of the moderngl context ``ctx``.
 
     ``width`` and ``rows`` override the texels per row and rows per layer of the data texture
-    (within the context's limits, :func:`limits`).
+    (within the context's limits, :func:`limits`). ``dtype`` is the data texels' type: ``"f4"``
+    (RG32F), ``"f2"`` (RG16F, half the memory, values rounded to half precision: 2^-11 relative)
+    or ``"auto"`` (the default: ``"f2"`` for a table stored in half floats, which loses nothing,
+    else ``"f4"``).
     """
-    return GLTable(ctx, table, width=width, rows=rows)
+    return GLTable(ctx, table, width=width, rows=rows, dtype=dtype)
 
 
-__all__ = ["upload", "GLTable", "Layout", "GLError", "limits", "glsl_source", "glsl_path", "expand_includes",
+__all__ = ["DTYPES", "upload", "GLTable", "Layout", "GLError", "limits", "glsl_source", "glsl_path", "expand_includes",
            "register_include"]

@@ -44,6 +44,7 @@ from fibertab.errors import FibertabError, ParameterError
 from fibertab.frame import angles, tbn_from_tangent_normal, to_fibre_frame
 from fibertab.models import get_model
 from fibertab.models.base import Params
+from fibertab.shading import shade
 from fibertab.topology import TORUS_MAPPINGS, effective_height, torus_height
 from fibertab.torus import Camera, Hits, Torus
 
@@ -110,9 +111,9 @@ class Settings:
     elevation: float = 55.0  # camera elevation above the torus' plane, degrees (55: the inner side shows)
     lights: tuple[tuple[float, float, float], ...] = DEFAULT_LIGHTS
     light_intensity: float = 1.0
-    diffuse: tuple[float, float, float] = (0.36, 0.075, 0.05)  # k_d, linear RGB: red silk
+    diffuse: tuple[float, float, float] = (0.9, 0.19, 0.125)  # k_d (albedo, shaded as k_d/π), linear RGB: red silk
     specular: tuple[float, float, float] = (0.9, 0.85, 0.75)  # k_s, linear RGB
-    ambient: float = 0.04  # times k_d, so that unlit fibres are not black
+    ambient: float = 0.016  # times k_d, so that unlit fibres are not black
     background: tuple[float, float, float] = (0.015, 0.015, 0.018)
     topology: str = "geometric"  # H_math: "geometric" (§6.2) or "linear" (β = 60°·s, A5)
     map_repeat: tuple[int, int] = (4, 1)  # map tiles around the ring and around the tube
@@ -363,8 +364,8 @@ def render(scene: Scene, shaders: Mapping[str, Shader], rows: Sequence[Row] = RO
                 values[sl] = shader(light[sl], view[sl], H[sl])
                 if progress is not None:
                     progress(min(chunk, hits.count - a))
-            # radiance = E (k_d I_d + k_s I_s) + ambient k_d
-            rgb = s.light_intensity * (values[:, :1] * kd + values[:, 1:] * ks) + s.ambient * kd
+            # radiance = E (k_d/π I_d + k_s I_s) + ambient k_d  (fibertab.shading.shade, FORMAT.md §9)
+            rgb = s.light_intensity * shade(values[:, :1], values[:, 1:], kd, ks) + s.ambient * kd
             image[i, j] = hits.resolve(rgb, s.background)
     return Render(s, tuple(rows), image, scene)
 
@@ -475,7 +476,7 @@ def interpolation_error(table: Any, light: Array, view: Array, H: Array | None =
 
 
 def error_bound(result: Render, tables: Mapping[str, Any], *, chunk: int = 1 << 16) -> Array:
-    """Per panel and pixel, the radiance bound E·(k_d e_d + k_s e_s) from the tables' interpolation errors.
+    """Per panel and pixel, the radiance bound E·(k_d/π e_d + k_s e_s) from the tables' interpolation errors.
 
     ``result`` must be a render through ``tables`` (``{model: Table}``); shaped like ``result.image``.
     """
@@ -492,7 +493,7 @@ def error_bound(result: Render, tables: Mapping[str, Any], *, chunk: int = 1 << 
             for a in range(0, n, chunk):
                 sl = slice(a, a + chunk)
                 e[sl] = interpolation_error(tables[row.model], light[sl], scene.view[sl], H[sl], errors[row.model])
-            out[i, j] = scene.hits.resolve(s.light_intensity * (e[:, :1] * kd + e[:, 1:] * ks), 0.0)
+            out[i, j] = scene.hits.resolve(s.light_intensity * shade(e[:, :1], e[:, 1:], kd, ks), 0.0)
     return out
 
 

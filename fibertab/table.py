@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fibertab.axes import ANGLE_AXES, HEIGHT_AXIS, Axis
 from fibertab.errors import CorruptFileError, ParameterError, TableFileError
-from fibertab.frame import angles, tbn_from_tangent_normal, to_fibre_frame
+from fibertab.frame import angles, direction, tbn_from_tangent_normal, to_fibre_frame
 from fibertab.topology import effective_height
 
 CHANNELS = ("diffuse", "specular")
@@ -161,6 +161,8 @@ class Table:
     def __post_init__(self) -> None:
         self._pairs: NDArray | None = None
         self._scalar: tuple[Any, ...] | None = None
+        self._samplers: dict[str, Any] = {}
+        self._albedo: dict[str, NDArray] = {}
 
     def __repr__(self) -> str:
         shape = "x".join(str(a.count) for a in self.axes)
@@ -297,6 +299,194 @@ class Table:
         """
         tbn = tbn_from_tangent_normal(tangent, normal)
         return self.eval(to_fibre_frame(light, tbn), to_fibre_frame(view, tbn), H, topology=topology)
+
+    # --- shading, albedo and sampling (docs/FORMAT.md §9, fibertab.shading) ------------------
+
+    def intensities(self, light: Any, view: Any, H: ArrayLike | None = None, *,
+                    topology: ArrayLike | None = None) -> NDArray[np.float64]:
+        """(I_d, I_s) = f·(N·L) per channel, ``[..., 2]``: the stored values of an intensity table,
+        the stored BRDF times N·L of a brdf table (directions as in :meth:`eval`)."""
+        out = self.eval(light, view, H, topology=topology)
+        if self.quantity == "brdf":
+            (tl, pl), _ = _as_angles(light)
+            out = out * np.maximum(np.cos(tl) * np.cos(pl), 0.0)[..., None]
+        return out
+
+    def shade(self, light: Any, view: Any, kd: ArrayLike = 0.5, ks: ArrayLike = 0.5, H: ArrayLike | None = None,
+              *, topology: ArrayLike | None = None) -> NDArray[np.float64]:
+        """f_r·(N·L) = k_d/π · I_d + k_s · I_s, the reflected radiance per unit irradiance of a
+        distant light (the one shading convention, docs/FORMAT.md §9).
+
+        ``kd``, ``ks`` (albedo of the fibres' Lambertian surface, specular colour) broadcast
+        against ``[..., 1]``: colours ``[C]`` give ``[..., C]``, a number ``[..., 1]``.
+        """
+        from fibertab.shading import shade
+
+        ds = self.intensities(light, view, H, topology=topology)
+        return shade(ds[..., :1], ds[..., 1:], np.asarray(kd, dtype=np.float64), np.asarray(ks, dtype=np.float64))
+
+    def shade_world(self, light: ArrayLike, view: ArrayLike, tangent: ArrayLike, normal: ArrayLike,
+                    kd: ArrayLike = 0.5, ks: ArrayLike = 0.5, H: ArrayLike | None = None, *,
+                    topology: ArrayLike | None = None) -> NDArray[np.float64]:
+        """:meth:`shade` for world-space directions (the frame as in :meth:`eval_world`)."""
+        tbn = tbn_from_tangent_normal(tangent, normal)
+        return self.shade(to_fibre_frame(light, tbn), to_fibre_frame(view, tbn), kd, ks, H, topology=topology)
+
+    def albedo(self, mode: str = "radiance") -> NDArray[np.float64]:
+        """Directional albedo per channel with k_d = k_s = 1 at every node of the fixed direction,
+        ``(n_θ, n_φ[, n_H], 2)``: in ``radiance`` transport a(V) = ∫ f_r (N·L) dω_L (the camera
+        side), in ``importance`` transport a(L) = ∫ f_r (N·V) dω_V (the adjoint). Exact for the
+        table's interpolant; computed once per mode."""
+        from fibertab.shading import albedo, check_mode
+
+        if check_mode(mode) not in self._albedo:
+            self._albedo[mode] = albedo(self, mode)
+        return self._albedo[mode]
+
+    def max_albedo(self) -> dict[str, dict[str, float]]:
+        """The largest directional albedo of each channel in each transport mode."""
+        return {mode: {c: float(self.albedo(mode)[..., k].max()) for k, c in enumerate(CHANNELS)}
+                for mode in ("radiance", "importance")}
+
+    def energy_conserving(self) -> "Table":
+        """This table with its energy bounded: every cell (L, V, H) of each channel scaled by
+        min(1, 1/a_radiance(V, H), 1/a_importance(L, H)), its albedos at the cell's nodes. The
+        values only shrink, and only where an albedo exceeds 1, so afterwards every directional
+        albedo of each channel is ≤ 1 in both transport modes, and k_d + k_s ≤ 1 conserves
+        energy (docs/FORMAT.md §9). ``energy_scale`` holds the smallest factor per channel."""
+        scale = np.ones(self.data.shape, dtype=np.float32)
+        for mode in ("radiance", "importance"):
+            a = self.albedo(mode)
+            # (n_θ, n_φ[, n_H], 2) at the fixed direction; a hair below 1/a, for float32 rounding
+            f = np.where(a > 1.0, (1.0 - 1e-6) / np.maximum(a, 1.0), 1.0).astype(np.float32)
+            if mode == "radiance":   # fixed V: axes 2, 3 (and 4)
+                f = f[None, None]
+            else:                    # fixed L: axes 0, 1 (and 4)
+                f = f[:, :, None, None]
+            np.minimum(scale, f, out=scale)
+        if np.all(scale == 1.0):
+            return self
+        meta = dict(self.meta)
+        meta["energy_scale"] = {c: float(scale[..., k].min()) for k, c in enumerate(CHANNELS)}
+        return Table(meta, list(self.axes), np.ascontiguousarray(self.data * scale, dtype=np.float32), self.path)
+
+    @property
+    def energy_scale(self) -> tuple[float, float]:
+        """The smallest factors :meth:`energy_conserving` applied to (diffuse, specular); (1, 1) if none."""
+        s = self.meta.get("energy_scale", {})
+        return float(s.get("diffuse", 1.0)), float(s.get("specular", 1.0))
+
+    def sampler(self, mode: str = "radiance") -> Any:
+        """The :class:`~fibertab.shading.LobeSampler` of the specular lobe for ``mode``, built on
+        first use from the table's data."""
+        from fibertab.shading import LobeSampler, check_mode
+
+        if check_mode(mode) not in self._samplers:
+            self._samplers[mode] = LobeSampler(self, mode)
+        return self._samplers[mode]
+
+    def _fixed(self, out: Any, H: ArrayLike | None, topology: ArrayLike | None, shape: tuple[int, ...]) -> list:
+        t, p = angles(np.broadcast_to(np.asarray(out, dtype=np.float64), shape + (3,)))
+        coords = [t.ravel(), p.ravel()]
+        h = self._heights(H, topology)
+        if h is not None:
+            coords.append(np.broadcast_to(h, shape).ravel())
+        return coords
+
+    def _alpha(self, coords: list, kd: NDArray, ks: NDArray, mode: str) -> NDArray[np.float64]:
+        from fibertab.shading import INV_PI, mixture_fraction, raw_albedo
+
+        key = "raw_" + mode
+        if key not in self._albedo:
+            self._albedo[key] = raw_albedo(self, mode)
+        outer = self.sampler(mode).outer_samples
+        a = multilinear(self._albedo[key], outer, coords)
+        return mixture_fraction(kd, ks, a[:, 0] * INV_PI, a[:, 1])
+
+    def _value(self, out: NDArray, other: NDArray, kd: Any, ks: Any, H: Any, topology: Any, mode: str) -> NDArray:
+        if mode == "radiance":
+            return self.shade(other, out, kd, ks, H, topology=topology)
+        # importance transport: f(L = out, V = other)·(N·V)
+        v = self.shade(out, other, kd, ks, H, topology=topology)
+        cos_l = self.clamped_cos_light(out) if self.quantity == "intensity" else out[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(out[..., 2] > 0, other[..., 2] / np.where(out[..., 2] > 0, cos_l, 1.0), 0.0)
+        return v * ratio[..., None]
+
+    def clamped_cos_light(self, light: ArrayLike) -> NDArray[np.float64]:
+        """N·L at the light's angles clamped to the table's outermost samples, at least the true
+        N·L: dividing an intensity by it gives the BRDF, constant (not growing like 1/N·L) where the
+        lookup clamps near the horizon, which keeps the adjoint's albedo that of the samples."""
+        w = np.asarray(light, dtype=np.float64)
+        t, p = angles(w)
+        st, sp = self.axes[0].samples, self.axes[1].samples
+        c = np.cos(np.clip(t, st[0], st[-1])) * np.cos(np.clip(p, sp[0], sp[-1]))
+        return np.maximum(c, w[..., 2])
+
+    @staticmethod
+    def _colours(kd: ArrayLike, ks: ArrayLike, shape: tuple[int, ...]) -> tuple[NDArray, NDArray]:
+        # colours' last axis is the colour channel; a number is one channel
+        kd = np.asarray(kd, dtype=np.float64)
+        ks = np.asarray(ks, dtype=np.float64)
+        kd, ks = (x[None] if x.ndim == 0 else x for x in (kd, ks))
+        c = max(kd.shape[-1], ks.shape[-1])
+        return np.broadcast_to(kd, shape + (c,)), np.broadcast_to(ks, shape + (c,))
+
+    def pdf(self, out: ArrayLike, other: ArrayLike, kd: ArrayLike = 0.5, ks: ArrayLike = 0.5,
+            H: ArrayLike | None = None, *, topology: ArrayLike | None = None, mode: str = "radiance") -> NDArray:
+        """The solid-angle density [sr⁻¹] with which :meth:`sample` draws ``other`` given ``out``
+        (fibre-frame unit vectors ``[..., 3]``): α·p_lobe + (1 − α)·(N·ω)/π."""
+        from fibertab.shading import cosine_pdf
+
+        out = np.asarray(out, dtype=np.float64)
+        other = np.asarray(other, dtype=np.float64)
+        shape = np.broadcast_shapes(out.shape, other.shape)[:-1]
+        n = math.prod(shape)
+        coords = self._fixed(out, H, topology, shape)
+        kd_, ks_ = self._colours(kd, ks, shape)
+        alpha = self._alpha(coords, kd_.reshape(n, -1), ks_.reshape(n, -1), mode)
+        w = np.broadcast_to(other, shape + (3,)).reshape(-1, 3)
+        t, p = angles(w)
+        lobe = self.sampler(mode).pdf(coords, t, p)
+        pdf = alpha * lobe + (1.0 - alpha) * cosine_pdf(w)
+        up = (w[:, 2] > 0) & (np.broadcast_to(out, shape + (3,)).reshape(-1, 3)[:, 2] > 0)
+        return np.where(up, pdf, 0.0).reshape(shape)
+
+    def sample(self, out: ArrayLike, u: ArrayLike, kd: ArrayLike = 0.5, ks: ArrayLike = 0.5,
+               H: ArrayLike | None = None, *, topology: ArrayLike | None = None,
+               mode: str = "radiance") -> tuple[NDArray, NDArray, NDArray]:
+        """Importance-sample the other direction for ``out`` (fibre-frame unit vectors ``[..., 3]``:
+        V in ``radiance`` transport, which draws L; L in ``importance`` transport, which draws V)
+        from uniform numbers ``u[..., 3]``.
+
+        One-sample MIS of the specular lobe (:class:`~fibertab.shading.LobeSampler`) and cosine
+        sampling, chosen with probability α = k_s·a_s / (k_d·a_d + k_s·a_s) from the channels'
+        albedos. Returns ``(direction [..., 3], pdf [...], weight [..., C])`` with
+        weight = f_r·(N·ω_drawn) / pdf (0 where nothing can be drawn: ``out`` below the surface).
+        """
+        from fibertab.shading import square_to_cosine_hemisphere
+
+        out = np.asarray(out, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        if u.shape[-1:] != (3,):
+            raise ParameterError("sample() takes uniform numbers u[..., 3]")
+        shape = np.broadcast_shapes(out.shape[:-1], u.shape[:-1])
+        n = math.prod(shape)
+        coords = self._fixed(out, H, topology, shape)
+        kd_, ks_ = self._colours(kd, ks, shape)
+        alpha = self._alpha(coords, kd_.reshape(n, -1), ks_.reshape(n, -1), mode)
+        uu = np.broadcast_to(u, shape + (3,)).reshape(-1, 3)
+        lobe = uu[:, 0] < alpha
+        u0 = np.where(lobe, uu[:, 0] / np.where(alpha > 0, alpha, 1.0), 0.0)
+        t, p, ok = self.sampler(mode).sample(coords, u0, uu[:, 1], uu[:, 2])
+        w = np.where((lobe & ok)[:, None], direction(t, p), square_to_cosine_hemisphere(uu[:, 1], uu[:, 2]))
+        w = w.reshape(shape + (3,))
+        o = np.broadcast_to(out, shape + (3,))
+        pdf = self.pdf(o, w, kd_, ks_, H, topology=topology, mode=mode)
+        value = self._value(o, w, kd_, ks_, H, topology, mode)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            weight = np.where((pdf > 0)[..., None], value / np.where(pdf > 0, pdf, 1.0)[..., None], 0.0)
+        return w, pdf, weight
 
 
 def _as_angles(w: Any) -> tuple[tuple[NDArray, NDArray], NDArray[np.bool_]]:

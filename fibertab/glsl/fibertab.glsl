@@ -14,8 +14,11 @@
 //   (this file, pasted here: fibertab.gl.expand_includes() replaces an include line naming it,
 //    and fibertab.gl.register_include(ctx) lets moderngl's own include directive find it)
 //   ...
-//   vec2 ds = ft_lookup_world(L, V, tangent, normal, ft_effective_height(H, texel));
-//   vec3 colour = radiance * (kd * ds.x + ks * ds.y);      // an intensity table: I = f cos(theta_i)
+//   vec3 colour = E * ft_shade_world(L, V, tangent, normal, ft_effective_height(H, texel), kd, ks);
+//
+// Shading (docs/FORMAT.md 9, the same in every fibertab loader): f_r (N.L) = kd/pi I_d + ks I_s,
+// with (I_d, I_s) = f (N.L) per channel; times the irradiance E of a distant light it is the
+// reflected radiance. kd is the albedo of the fibres' Lambertian surface, ks the specular colour.
 
 uniform sampler2DArray ft_data;
 uniform sampler2D ft_axes;
@@ -24,8 +27,10 @@ uniform int ft_count[5];      // samples per axis
 uniform int ft_stride[5];     // cells between neighbours along each axis
 uniform int ft_width;         // W: texels per row of ft_data
 uniform int ft_rows;          // R: rows per layer of ft_data
+uniform int ft_brdf;          // 1: the table stores f (quantity brdf); 0: I = f (N.L) (intensity)
 
 const float FT_SQRT3 = 1.7320508075688772;
+const float FT_INV_PI = 0.3183098861837907;
 
 float ft_sample(int a, int i)
 {
@@ -117,4 +122,26 @@ vec2 ft_lookup_world(vec3 L, vec3 V, vec3 tangent, vec3 normal, float H)
 float ft_effective_height(float H_math, float b)
 {
     return clamp(H_math + 0.5 * b - 0.25, 0.0, FT_SQRT3);
+}
+
+// (I_d, I_s) = f (N.L) per channel, for unit vectors in the fibre frame (an intensity table's
+// values; a brdf table's times N.L).
+vec2 ft_intensities(vec3 L, vec3 V, float H)
+{
+    vec2 ds = ft_lookup(L, V, H);
+    return ft_brdf == 1 ? ds * max(L.z, 0.0) : ds;
+}
+
+// f_r (N.L) = kd/pi I_d + ks I_s: the reflected radiance per unit irradiance (docs/FORMAT.md 9).
+vec3 ft_shade(vec3 L, vec3 V, float H, vec3 kd, vec3 ks)
+{
+    vec2 ds = ft_intensities(L, V, H);
+    return kd * (FT_INV_PI * ds.x) + ks * ds.y;
+}
+
+// ft_shade for world-space unit vectors at a point with fibre tangent and normal.
+vec3 ft_shade_world(vec3 L, vec3 V, vec3 tangent, vec3 normal, float H, vec3 kd, vec3 ks)
+{
+    mat3 m = ft_tbn(tangent, normal);
+    return ft_shade(m * L, m * V, H, kd, ks);
 }
