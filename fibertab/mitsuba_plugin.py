@@ -8,35 +8,45 @@
 ...                      "diffuse_reflectance": {"type": "rgb", "value": [0.7, 0.1, 0.1]},
 ...                      "specular_reflectance": 0.3})                              # doctest: +SKIP
 
-Properties: ``filename`` (the table), ``diffuse_reflectance`` k_d and ``specular_reflectance``
-k_s (colours or textures; 0.5 and 0.5), ``height`` (H in [0, √3] for a 5-D hast2006 table; 0 by
-default), and ``topology``, a texture whose value b ∈ [0, 1] is a topology-map texel:
-H_eff = clamp(height + 0.5·b − 0.25, 0, √3) (MODEL.md §6.1).
+Properties:
 
-The fibre frame is the shading frame: T = ``si.sh_frame.s`` (the surface's ∂p/∂u direction, made
-orthogonal to the shading normal), N = ``si.sh_frame.n``, B = N × T = ``si.sh_frame.t``; so the
-fibres run along the u direction of the shape's parameterisation (around a sphere's axis, along
-a rectangle's x axis).
+* ``filename``: the table, found through Mitsuba's file resolver (a scene file's folder and the
+  folders given with ``-a``, as for any Mitsuba resource). Every instance that names the same
+  file (and the same ``conserve_energy``) shares one table in memory, and in JIT variants one
+  copy of its arrays.
+* ``diffuse_reflectance`` k_d (the albedo of the fibres' Lambertian surface) and
+  ``specular_reflectance`` k_s: colours or textures (0.5 and 0.5).
+* ``height``: H in [0, √3] of a 5-D hast2006 table (0 by default); ``topology``: a texture of
+  topology-map texels b ∈ [0, 1], H_eff = clamp(height + 0.5·b − 0.25, 0, √3) (MODEL.md §6.1).
+* The fibre tangent, in the shading frame (s = ∂p/∂u made orthogonal to the shading normal,
+  t = n × s, n): ``tangent`` = ``"dpdu"`` (the default: fibres along u) or ``"dpdv"``; then
+  turned about n by ``rotation`` (degrees; a number or a texture); or, instead of both,
+  ``tangent_map``: a texture whose RGB c gives the tangent 2c − 1 in (s, t, n) coordinates
+  (projected onto the surface), as a normal map gives a normal.
+* ``conserve_energy`` (false): shade with :meth:`fibertab.table.Table.energy_conserving`, so that
+  k_d + k_s ≤ 1 keeps every albedo ≤ 1; by default the poster's unnormalised lobe.
 
-``eval`` returns f·cos θ_o, Mitsuba's convention, with L = ``wo`` (towards the light) and
-V = ``si.wi`` (towards the viewer) in radiance transport:
+Shading (docs/FORMAT.md §9): ``eval`` returns f_r·cos θ_o with L = ``wo`` (towards the light) and
+V = ``si.wi`` in radiance transport,
 
     eval = k_d/π · I_d(L, V; H) + k_s · I_s(L, V; H),
 
-where (I_d, I_s) is the table's value for an intensity table, I = f·(N·L), and the stored BRDF
-times N·L for a BRDF table, both interpolated exactly as :meth:`fibertab.table.Table.eval` does.
-The 1/π makes k_d the albedo of the fibres' Lambertian surface (MODEL.md §7). Importance
-transport evaluates the adjoint f(L = wi, V = wo)·cos θ_o. ``sample`` draws wo from the cosine
-distribution over the upper hemisphere (pdf cos θ_o / π) and returns eval / pdf.
+(I_d, I_s) the table's intensities (a brdf table's values times N·L), interpolated exactly as
+:meth:`fibertab.table.Table.eval` does; importance transport evaluates the adjoint
+f_r(L = wi, V = wo)·cos θ_o. Two components, flagged and selectable through ``ctx.type_mask``
+and ``ctx.component``: 0 = the diffuse (``DiffuseReflection``), 1 = the specular
+(``GlossyReflection``). ``sample`` draws wo by one-sample MIS of the tabulated specular lobe and
+the cosine distribution (:mod:`fibertab.shading`), ``pdf`` is that mixture's exact density.
 
-JIT variants look the table up with Dr.Jit gathers (a binary search per axis, then the 2^k
-corners), scalar variants with NumPy through :meth:`~fibertab.table.Table.eval_angles`.
+JIT variants run the lookup and the sampler with Dr.Jit gathers; scalar variants call the
+Python loader (:meth:`~fibertab.table.Table.lookup`, :meth:`~fibertab.table.Table.sample`).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import weakref
 from pathlib import Path
 from typing import Any
 
@@ -48,9 +58,13 @@ from fibertab.models.base import SQRT3
 PLUGIN = "fibertab"
 DEFAULT_DIFFUSE = 0.5
 DEFAULT_SPECULAR = 0.5
+TANGENTS = ("dpdu", "dpdv")
 
 _classes: dict[str, type] = {}
-_tables: dict[tuple[str, int, int], Any] = {}
+#: the tables in memory, shared by every instance that names the same file version
+_tables: "weakref.WeakValueDictionary[tuple, Any]" = weakref.WeakValueDictionary()
+#: per table and variant, the arrays uploaded for the JIT lookup and sampler
+_uploads: "weakref.WeakKeyDictionary[Any, dict[str, Any]]" = weakref.WeakKeyDictionary()
 
 
 def _mitsuba() -> Any:
@@ -63,8 +77,16 @@ def _mitsuba() -> Any:
     return mi
 
 
-def load_table(path: str | os.PathLike[str]) -> Any:
-    """The :class:`~fibertab.table.Table` at ``path``, loaded once per file version."""
+def resolve(filename: str) -> Path:
+    """``filename`` as Mitsuba's file resolver finds it (the scene's folder, ``-a`` paths)."""
+    mi = _mitsuba()
+    resolver = mi.file_resolver() if hasattr(mi, "file_resolver") else mi.Thread.thread().file_resolver()
+    return Path(str(resolver.resolve(mi.filesystem.path(filename))))
+
+
+def load_table(path: str | os.PathLike[str], conserve_energy: bool = False) -> Any:
+    """The :class:`~fibertab.table.Table` at ``path``, loaded once per file version and kept while
+    any instance uses it."""
     from fibertab.table import load
 
     p = Path(path).resolve()
@@ -72,18 +94,34 @@ def load_table(path: str | os.PathLike[str]) -> Any:
         st = p.stat()
     except OSError:
         return load(p)  # raises the loader's clear error
-    key = (str(p), st.st_mtime_ns, st.st_size)
-    if key not in _tables:
-        _tables.clear()  # keep one table: they are large
-        _tables[key] = load(p)
-    return _tables[key]
+    key = (str(p), st.st_mtime_ns, st.st_size, bool(conserve_energy))
+    table = _tables.get(key)
+    if table is None:
+        table = load(p)
+        if conserve_energy:
+            table = table.energy_conserving()
+        _tables[key] = table
+    return table
+
+
+def tables_in_memory() -> int:
+    """How many tables the plugin holds now."""
+    return len(_tables)
 
 
 def register(name: str = PLUGIN) -> None:
     """Register the BSDF under ``name`` for the current Mitsuba variant (set one first)."""
     mi = _mitsuba()
     cls = bsdf_class()
-    mi.register_bsdf(name, lambda props: cls(props))
+
+    def construct(props: Any) -> Any:
+        try:
+            return cls(props)
+        except (FibertabError, ValueError, KeyError, TypeError) as exc:
+            # one line for the scene's author, not the plugin's traceback
+            raise FibertabError(f"fibertab BSDF: {exc}").with_traceback(None) from None
+
+    mi.register_bsdf(name, construct)
 
 
 def bsdf_class() -> type:
@@ -98,8 +136,12 @@ def bsdf_class() -> type:
 def _make_class(mi: Any) -> type:
     import drjit as dr
 
+    from fibertab.shading import INV_PI
+
     jit = not variant_is_scalar(mi.variant())
-    flags = mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide | mi.BSDFFlags.Anisotropic
+    F = mi.BSDFFlags
+    diffuse_flags = F.DiffuseReflection | F.FrontSide
+    glossy_flags = F.GlossyReflection | F.FrontSide | F.Anisotropic
 
     class FibertabBSDF(mi.BSDF):  # type: ignore[misc, valid-type]
         """Shading with a fibertab table (see :mod:`fibertab.mitsuba_plugin`)."""
@@ -109,7 +151,9 @@ def _make_class(mi: Any) -> type:
             if "filename" not in props:
                 raise ParameterError("the fibertab BSDF needs a 'filename': the table to shade with")
             self.filename = str(props["filename"])
-            self.table = load_table(self.filename)
+            self.conserve_energy = bool(props.get("conserve_energy", False))
+            self.path = resolve(self.filename)
+            self.table = load_table(self.path, self.conserve_energy)
             self.kd = props.get_texture("diffuse_reflectance", DEFAULT_DIFFUSE)
             self.ks = props.get_texture("specular_reflectance", DEFAULT_SPECULAR)
             self.topology = props.get_texture("topology") if "topology" in props else None
@@ -122,109 +166,171 @@ def _make_class(mi: Any) -> type:
                 if "height" in props and self.table.fixed_height is not None \
                         and abs(self.height - self.table.fixed_height) > 1e-6:
                     raise ParameterError(f"'{self.filename}' holds H = {self.table.fixed_height} only")
+            self.tangent = str(props.get("tangent", "dpdu"))
+            if self.tangent not in TANGENTS:
+                raise ParameterError(f"tangent must be one of {', '.join(TANGENTS)}; got {self.tangent!r}")
+            self.rotation = None
+            if "rotation" in props:
+                self.rotation = props.get_texture("rotation") if props.type("rotation") != mi.Properties.Type.Float \
+                    else float(props["rotation"])
+            self.tangent_map = props.get_texture("tangent_map") if "tangent_map" in props else None
+            if self.tangent_map is not None and ("rotation" in props or "tangent" in props):
+                raise ParameterError("give either tangent_map or tangent/rotation, not both")
             self.brdf = self.table.quantity == "brdf"
+            ends = [(float(a.samples[0]), float(a.samples[-1])) for a in self.table.axes[:2]]
+            self.l_ends = ends
             if jit:
                 self._upload()
-            self.m_flags = flags
-            self.m_components = [flags]
+            self.m_components = [diffuse_flags, glossy_flags]
+            self.m_flags = diffuse_flags | glossy_flags
 
-        # --- the table lookup --------------------------------------------------------------
+        # --- the fibre frame ---------------------------------------------------------------
+
+        def _frame(self, si: Any, active: Any) -> tuple[Any, Any]:
+            """(cos, sin) of the fibre tangent's angle from sh_frame.s about the normal."""
+            if self.tangent_map is not None:
+                m = self.tangent_map.eval(si, active)
+                x, y = 2.0 * m[0] - 1.0, 2.0 * m[1] - 1.0
+                r = dr.sqrt(x * x + y * y)
+                ok = r > 1e-8
+                return dr.select(ok, x / dr.select(ok, r, 1.0), 1.0), dr.select(ok, y / dr.select(ok, r, 1.0), 0.0)
+            angle: Any = 0.5 * math.pi if self.tangent == "dpdv" else 0.0
+            if self.rotation is not None:
+                rot = self.rotation if isinstance(self.rotation, float) else self.rotation.eval_1(si, active)
+                angle = angle + rot * (math.pi / 180.0)
+            if isinstance(angle, float):
+                return math.cos(angle), math.sin(angle)
+            return dr.cos(angle), dr.sin(angle)
+
+        @staticmethod
+        def _to_fibre(w: Any, c: Any, s: Any) -> Any:
+            if isinstance(c, float) and c == 1.0 and s == 0.0:
+                return w
+            return mi.Vector3f(c * w.x + s * w.y, -s * w.x + c * w.y, w.z)
+
+        @staticmethod
+        def _from_fibre(w: Any, c: Any, s: Any) -> Any:
+            if isinstance(c, float) and c == 1.0 and s == 0.0:
+                return w
+            return mi.Vector3f(c * w.x - s * w.y, s * w.x + c * w.y, w.z)
+
+        def _H(self, si: Any, active: Any) -> Any:
+            if self.topology is None:
+                return self.height
+            b = self.topology.eval_1(si, active)
+            return dr.clip(self.height + 0.5 * b - 0.25, 0.0, SQRT3)
+
+        def _enabled(self, ctx: Any) -> tuple[bool, bool]:
+            return bool(ctx.is_enabled(F.DiffuseReflection, 0)), bool(ctx.is_enabled(F.GlossyReflection, 1))
+
+        # --- the table lookup (JIT) --------------------------------------------------------
 
         def _upload(self) -> None:
-            t = self.table
-            flat = np.ascontiguousarray(t.data, dtype=np.float32).reshape(-1, 2)
-            self.jd = mi.Float(np.ascontiguousarray(flat[:, 0]))
-            self.js = mi.Float(np.ascontiguousarray(flat[:, 1]))
-            self.jaxes = [mi.Float(a.samples.astype(np.float32)) for a in t.axes]
-            self.jcounts = [a.count for a in t.axes]
-            self.jends = [(float(np.float32(a.samples[0])), float(np.float32(a.samples[-1]))) for a in t.axes]
-            dims = t.data.shape[:-1]
-            self.jstrides = [int(s) for s in np.cumprod((1,) + dims[:0:-1])[::-1]]
+            key = mi.variant()
+            per_table = _uploads.setdefault(self.table, {})
+            if key not in per_table:
+                per_table[key] = _JitTable(mi, dr, self.table)
+            self.j = per_table[key]
 
-        def _locate(self, k: int, x: Any) -> tuple[Any, Any]:
-            # largest i ≤ n − 2 with s[i] ≤ x (x clamped to the samples), by binary search
-            s, n = self.jaxes[k], self.jcounts[k]
-            x = dr.clip(x, self.jends[k][0], self.jends[k][1])
-            lo = dr.zeros(mi.UInt32, dr.width(x))
-            hi = lo + (n - 1)
-            for _ in range(max(1, math.ceil(math.log2(n - 1)) if n > 2 else 1)):
-                mid = (lo + hi) >> 1
-                right = dr.gather(mi.Float, s, mid) <= x
-                open_ = (hi - lo) > 1
-                lo = dr.select(open_ & right, mid, lo)
-                hi = dr.select(open_ & ~right, mid, hi)
-            s0 = dr.gather(mi.Float, s, lo)
-            s1 = dr.gather(mi.Float, s, lo + 1)
-            return lo, (x - s0) / (s1 - s0)
+        # --- values ------------------------------------------------------------------------
 
-        def _lookup_jit(self, coords: list[Any], active: Any) -> tuple[Any, Any]:
-            located = [self._locate(k, x) for k, x in enumerate(coords)]
-            d = dr.zeros(mi.Float, dr.width(coords[0]))
-            s = dr.zeros(mi.Float, dr.width(coords[0]))
-            for corner in range(1 << len(located)):
-                w = mi.Float(1.0)
-                idx = dr.zeros(mi.UInt32, dr.width(coords[0]))
-                for k, (i, t) in enumerate(located):
-                    up = (corner >> k) & 1
-                    w = w * (t if up else 1.0 - t)
-                    idx = idx + (i + up) * self.jstrides[k]
-                d += w * dr.gather(mi.Float, self.jd, idx, active)
-                s += w * dr.gather(mi.Float, self.js, idx, active)
-            return d, s
-
-        def _intensities(self, si: Any, L: Any, V: Any, active: Any) -> tuple[Any, Any]:
-            """(I_d, I_s) for local-frame L, V: the stored values, times N·L for a BRDF table."""
-            H: Any = self.height
-            if self.topology is not None:
-                b = self.topology.eval_1(si, active)
-                H = dr.clip(self.height + 0.5 * b - 0.25, 0.0, SQRT3)
+        def _intensities(self, H: Any, L: Any, V: Any, active: Any) -> tuple[Any, Any]:
+            """(I_d, I_s) for fibre-frame L, V: the stored values, times N·L for a BRDF table."""
             tl, pl = dr.asin(dr.clip(L.x, -1.0, 1.0)), dr.atan2(L.y, L.z)
             tv, pe = dr.asin(dr.clip(V.x, -1.0, 1.0)), dr.atan2(V.y, V.z)
             if jit:
                 coords = [tl, pl, tv, pe] + ([mi.Float(H) + dr.zeros(mi.Float, dr.width(tl))]
                                              if self.table.has_height else [])
-                d, s = self._lookup_jit(coords, active)
+                d, s = self.j.lookup(coords, active)
             else:
-                ds = self.table.eval_angles(float(tl), float(pl), float(tv), float(pe),
-                                            float(H) if self.table.has_height else None)
-                d, s = float(ds[0]), float(ds[1])
+                if not active:
+                    return 0.0, 0.0
+                d, s = self.table.lookup(*((float(tl), float(pl), float(tv), float(pe))
+                                           + ((float(H),) if self.table.has_height else ())))
             if self.brdf:
                 d, s = d * L.z, s * L.z
             return d, s
 
-        # --- the BSDF interface ------------------------------------------------------------
+        def _cos_light(self, L: Any) -> Any:
+            # N·L at the angles a lookup clamps to (see Table.clamped_cos_light)
+            if self.brdf:
+                return L.z
+            tl, pl = dr.asin(dr.clip(L.x, -1.0, 1.0)), dr.atan2(L.y, L.z)
+            (a0, a1), (b0, b1) = self.l_ends
+            return dr.maximum(dr.cos(dr.clip(tl, a0, a1)) * dr.cos(dr.clip(pl, b0, b1)), L.z)
 
         def eval(self, ctx: Any, si: Any, wo: Any, active: Any = True) -> Any:
+            has_d, has_s = self._enabled(ctx)
             cos_i = mi.Frame3f.cos_theta(si.wi)
             cos_o = mi.Frame3f.cos_theta(wo)
             active = active & (cos_i > 0.0) & (cos_o > 0.0)
+            if not (has_d or has_s) or (not jit and not active):
+                return mi.Color3f(0.0)
             importance = ctx.mode == mi.TransportMode.Importance
+            c, s = self._frame(si, active)
             L, V = (si.wi, wo) if importance else (wo, si.wi)
-            i_d, i_s = self._intensities(si, L, V, active)
-            value = self.kd.eval(si, active) * (i_d / math.pi) + self.ks.eval(si, active) * i_s
-            if importance:  # f(L = wi, V = wo)·cos θ_o = I·cos θ_o / cos θ_i
-                value = value * dr.select(active, cos_o / cos_i, 0.0)
+            L, V = self._to_fibre(L, c, s), self._to_fibre(V, c, s)
+            i_d, i_s = self._intensities(self._H(si, active), L, V, active)
+            value = mi.Color3f(0.0)
+            if has_d:
+                value = value + self.kd.eval(si, active) * (i_d * INV_PI)
+            if has_s:
+                value = value + self.ks.eval(si, active) * i_s
+            if importance:  # f(L = wi, V = wo)·cos θ_o
+                value = value * dr.select(active, cos_o / self._cos_light(L), 0.0)
             return dr.select(active, value, 0.0)
 
+        def _colours(self, si: Any, active: Any, has_d: bool, has_s: bool) -> tuple[Any, Any]:
+            kd = self.kd.eval(si, active) if has_d else mi.Color3f(0.0)
+            ks = self.ks.eval(si, active) if has_s else mi.Color3f(0.0)
+            return kd, ks
+
         def pdf(self, ctx: Any, si: Any, wo: Any, active: Any = True) -> Any:
+            has_d, has_s = self._enabled(ctx)
             cos_i = mi.Frame3f.cos_theta(si.wi)
-            pdf = mi.warp.square_to_cosine_hemisphere_pdf(wo)
-            return dr.select(active & (cos_i > 0.0) & (mi.Frame3f.cos_theta(wo) > 0.0), pdf, 0.0)
+            active = active & (cos_i > 0.0) & (mi.Frame3f.cos_theta(wo) > 0.0)
+            if not (has_d or has_s) or (not jit and not active):
+                return mi.Float(0.0)
+            c, s = self._frame(si, active)
+            out, other = self._to_fibre(si.wi, c, s), self._to_fibre(wo, c, s)
+            mode = "importance" if ctx.mode == mi.TransportMode.Importance else "radiance"
+            kd, ks = self._colours(si, active, has_d, has_s)
+            H = self._H(si, active)
+            if jit:
+                p = self.j.pdf(mode, out, other, kd, ks, H, active)
+            else:
+                p = float(self.table.pdf(np.array(out), np.array(other), np.array(kd), np.array(ks),
+                                         float(H) if self.table.has_height else None, mode=mode))
+            return dr.select(active, p, 0.0)
 
         def eval_pdf(self, ctx: Any, si: Any, wo: Any, active: Any = True) -> tuple[Any, Any]:
             return self.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
 
         def sample(self, ctx: Any, si: Any, sample1: Any, sample2: Any, active: Any = True) -> tuple[Any, Any]:
+            has_d, has_s = self._enabled(ctx)
             cos_i = mi.Frame3f.cos_theta(si.wi)
             active = active & (cos_i > 0.0)
-            bs = mi.BSDFSample3f()
-            bs.wo = mi.warp.square_to_cosine_hemisphere(sample2)
-            bs.pdf = mi.warp.square_to_cosine_hemisphere_pdf(bs.wo)
+            bs = dr.zeros(mi.BSDFSample3f)
+            if not (has_d or has_s) or (not jit and not active):
+                return bs, mi.Color3f(0.0)
+            c, s = self._frame(si, active)
+            out = self._to_fibre(si.wi, c, s)
+            mode = "importance" if ctx.mode == mi.TransportMode.Importance else "radiance"
+            kd, ks = self._colours(si, active, has_d, has_s)
+            H = self._H(si, active)
+            if jit:
+                w, lobe = self.j.sample(mode, out, kd, ks, H, sample1, sample2, active)
+            else:
+                u = np.array([float(sample1), float(sample2[0]), float(sample2[1])])
+                wf, used = self.table._draw(np.array(out), u, np.array(kd), np.array(ks),
+                                            float(H) if self.table.has_height else None, None, mode)
+                w, lobe = mi.Vector3f(*wf[0]), bool(used[0])
+            bs.wo = self._from_fibre(w, c, s)
             bs.eta = 1.0
-            bs.sampled_type = mi.UInt32(+mi.BSDFFlags.GlossyReflection)
-            bs.sampled_component = mi.UInt32(0)
+            bs.sampled_component = dr.select(lobe, mi.UInt32(1), mi.UInt32(0))
+            bs.sampled_type = dr.select(lobe, mi.UInt32(+F.GlossyReflection), mi.UInt32(+F.DiffuseReflection))
+            value, bs.pdf = self.eval_pdf(ctx, si, bs.wo, active)
             active = active & (bs.pdf > 0.0)
-            value = self.eval(ctx, si, bs.wo, active)
             weight = dr.select(active, value / dr.select(active, bs.pdf, 1.0), 0.0)
             bs.pdf = dr.select(active, bs.pdf, 0.0)
             return bs, weight
@@ -237,8 +343,210 @@ def _make_class(mi: Any) -> type:
     return FibertabBSDF
 
 
+class _JitTable:
+    """A table's lookup, albedo and lobe-sampler arrays as Dr.Jit arrays of one variant."""
+
+    def __init__(self, mi: Any, dr: Any, table: Any) -> None:
+        self.mi, self.dr, self.table = mi, dr, table
+        flat = np.ascontiguousarray(table.data, dtype=np.float32).reshape(-1, 2)
+        self.d = mi.Float(np.ascontiguousarray(flat[:, 0]))
+        self.s = mi.Float(np.ascontiguousarray(flat[:, 1]))
+        self.axes = [self._axis(a.samples) for a in table.axes]
+        dims = table.data.shape[:-1]
+        self.strides = [int(s) for s in np.cumprod((1,) + dims[:0:-1])[::-1]]
+        self.samplers: dict[str, dict[str, Any]] = {}
+
+    def _axis(self, samples: np.ndarray) -> tuple[Any, int, float, float]:
+        s = np.asarray(samples, dtype=np.float32)
+        return self.mi.Float(s), int(s.size), float(s[0]), float(s[-1])
+
+    def locate(self, axis: tuple[Any, int, float, float], x: Any) -> tuple[Any, Any]:
+        # largest i ≤ n − 2 with s[i] ≤ x (x clamped to the samples), by binary search
+        dr, mi = self.dr, self.mi
+        s, n, x0, x1 = axis
+        x = dr.clip(x, x0, x1)
+        lo, hi = self.search(s, 0, n, x)
+        lo = dr.minimum(dr.maximum(lo, 1), n - 1) - 1
+        s0 = dr.gather(mi.Float, s, lo)
+        s1 = dr.gather(mi.Float, s, lo + 1)
+        return lo, (x - s0) / (s1 - s0)
+
+    def search(self, arr: Any, offset: Any, n: int, x: Any) -> tuple[Any, Any]:
+        """The first k ∈ [0, n] with arr[offset + k] > x (n if none), by binary search."""
+        dr, mi = self.dr, self.mi
+        lo = dr.zeros(mi.UInt32, dr.width(x))
+        hi = lo + n
+        for _ in range(max(1, math.ceil(math.log2(n + 1)))):
+            mid = (lo + hi) >> 1
+            go = dr.gather(mi.Float, arr, offset + dr.minimum(mid, n - 1)) <= x
+            open_ = lo < hi
+            lo = dr.select(open_ & go, mid + 1, lo)
+            hi = dr.select(open_ & ~go, mid, hi)
+        return lo, hi
+
+    def lookup(self, coords: list[Any], active: Any) -> tuple[Any, Any]:
+        dr, mi = self.dr, self.mi
+        located = [self.locate(a, x) for a, x in zip(self.axes, coords)]
+        n = dr.width(coords[0])
+        d = dr.zeros(mi.Float, n)
+        s = dr.zeros(mi.Float, n)
+        for corner in range(1 << len(located)):
+            w = mi.Float(1.0)
+            idx = dr.zeros(mi.UInt32, n)
+            for k, (i, t) in enumerate(located):
+                up = (corner >> k) & 1
+                w = w * (t if up else 1.0 - t)
+                idx = idx + (i + up) * self.strides[k]
+            d += w * dr.gather(mi.Float, self.d, idx, active)
+            s += w * dr.gather(mi.Float, self.s, idx, active)
+        return d, s
+
+    # --- the sampler ---------------------------------------------------------------------
+
+    def sampler(self, mode: str) -> dict[str, Any]:
+        if mode not in self.samplers:
+            from fibertab.shading import INV_PI, raw_albedo
+
+            mi = self.mi
+            ls = self.table.sampler(mode)
+            raw = raw_albedo(self.table, mode).reshape(-1, 2)
+            f32 = np.float32
+            self.samplers[mode] = {
+                "cdf": mi.Float(ls.cdf.ravel()), "total": mi.Float(ls.total.astype(f32)),
+                "a_d": mi.Float((raw[:, 0] * INV_PI).astype(f32)), "a_s": mi.Float(raw[:, 1].astype(f32)),
+                "outer": [self._axis(s) for s in ls.outer_samples], "strides": ls.outer_strides,
+                "data_strides": ls.data_strides, "inner_strides": ls.inner_strides,
+                "nodes_a": mi.Float(ls.nodes_a.astype(f32)), "nodes_b": mi.Float(ls.nodes_b.astype(f32)),
+                "sin_a": mi.Float(ls.sin_a.astype(f32)),
+                "sample_a": mi.UInt32(ls.sample_a.astype(np.uint32)), "sample_b": mi.UInt32(ls.sample_b.astype(np.uint32)),
+                "factor_a": mi.Float(ls.factor_a.astype(f32)), "factor_b": mi.Float(ls.factor_b.astype(f32)),
+                "na": ls.cells[0], "nb": ls.cells[1],
+            }
+        return self.samplers[mode]
+
+    def _corners(self, sp: dict[str, Any], out: Any, H: Any) -> tuple[list[Any], list[Any], list[Any]]:
+        dr, mi = self.dr, self.mi
+        t, p = dr.asin(dr.clip(out.x, -1.0, 1.0)), dr.atan2(out.y, out.z)
+        coords = [t, p] + ([mi.Float(H) + dr.zeros(mi.Float, dr.width(t))] if self.table.has_height else [])
+        idx = [dr.zeros(mi.UInt32, dr.width(t))]
+        off = [dr.zeros(mi.UInt32, dr.width(t))]
+        w = [mi.Float(1.0) + dr.zeros(mi.Float, dr.width(t))]
+        for axis, x, stride, dstride in zip(sp["outer"], coords, sp["strides"], sp["data_strides"]):
+            i, f = self.locate(axis, x)
+            idx = [o + i * stride for o in idx] + [o + (i + 1) * stride for o in idx]
+            off = [o + i * dstride for o in off] + [o + (i + 1) * dstride for o in off]
+            w = [v * (1.0 - f) for v in w] + [v * f for v in w]
+        return idx, off, w
+
+    def _alpha(self, sp: dict[str, Any], idx: list[Any], w: list[Any], kd: Any, ks: Any) -> Any:
+        dr, mi = self.dr, self.mi
+        a_d = sum(wc * dr.gather(mi.Float, sp["a_d"], ic) for ic, wc in zip(idx, w))
+        a_s = sum(wc * dr.gather(mi.Float, sp["a_s"], ic) for ic, wc in zip(idx, w))
+        kdm = (kd[0] + kd[1] + kd[2]) / 3.0
+        ksm = (ks[0] + ks[1] + ks[2]) / 3.0
+        spec = ksm * a_s
+        tot = kdm * a_d + spec
+        return dr.select(tot > 0.0, spec / dr.select(tot > 0.0, tot, 1.0), 0.0)
+
+    def _cell(self, sp: dict[str, Any], a: Any, b: Any) -> tuple[Any, Any]:
+        dr = self.dr
+        na, nb = sp["na"], sp["nb"]
+        i, _ = self.search(sp["nodes_a"], 0, na + 1, a)
+        j, _ = self.search(sp["nodes_b"], 0, nb + 1, b)
+        return dr.minimum(dr.maximum(i, 1), na) - 1, dr.minimum(dr.maximum(j, 1), nb) - 1
+
+    def _g(self, sp: dict[str, Any], off: Any, i: Any, j: Any) -> Any:
+        dr, mi = self.dr, self.mi
+        sa, sb = sp["inner_strides"]
+        cell = off + dr.gather(mi.UInt32, sp["sample_a"], i) * sa + dr.gather(mi.UInt32, sp["sample_b"], j) * sb
+        return dr.gather(mi.Float, self.s, cell) * dr.gather(mi.Float, sp["factor_a"], i) \
+            * dr.gather(mi.Float, sp["factor_b"], j)
+
+    def _corner_values(self, sp: dict[str, Any], off: Any, i: Any, j: Any) -> tuple[Any, Any, Any, Any]:
+        return (self._g(sp, off, i, j), self._g(sp, off, i + 1, j), self._g(sp, off, i, j + 1),
+                self._g(sp, off, i + 1, j + 1))
+
+    def _lobe_pdf(self, sp: dict[str, Any], idx: list[Any], off: list[Any], w: list[Any], other: Any) -> Any:
+        dr, mi = self.dr, self.mi
+        a, b = dr.asin(dr.clip(other.x, -1.0, 1.0)), dr.atan2(other.y, other.z)
+        i, j = self._cell(sp, a, b)
+        s0, s1 = dr.gather(mi.Float, sp["sin_a"], i), dr.gather(mi.Float, sp["sin_a"], i + 1)
+        b0, b1 = dr.gather(mi.Float, sp["nodes_b"], j), dr.gather(mi.Float, sp["nodes_b"], j + 1)
+        x = dr.clip((dr.clip(other.x, -1.0, 1.0) - s0) / (s1 - s0), 0.0, 1.0)
+        y = dr.clip((b - b0) / (b1 - b0), 0.0, 1.0)
+        num = mi.Float(0.0)
+        tot = mi.Float(0.0)
+        for ic, oc, wc in zip(idx, off, w):
+            g00, g10, g01, g11 = self._corner_values(sp, oc, i, j)
+            num += wc * ((1.0 - x) * (1.0 - y) * g00 + x * (1.0 - y) * g10 + (1.0 - x) * y * g01 + x * y * g11)
+            tot += wc * dr.gather(mi.Float, sp["total"], ic)
+        ok = tot > 0.0
+        return dr.select(ok, num / dr.select(ok, tot, 1.0), 0.0)
+
+    def pdf(self, mode: str, out: Any, other: Any, kd: Any, ks: Any, H: Any, active: Any) -> Any:
+        dr = self.dr
+        sp = self.sampler(mode)
+        idx, off, w = self._corners(sp, out, H)
+        alpha = self._alpha(sp, idx, w, kd, ks)
+        lobe = self._lobe_pdf(sp, idx, off, w, other)
+        cos = dr.maximum(other.z, 0.0) * (1.0 / math.pi)
+        return alpha * lobe + (1.0 - alpha) * cos
+
+    def _linear(self, u: Any, a: Any, b: Any) -> Any:
+        # x ∈ [0, 1) with density ∝ (1 − x) a + x b (shading.sample_linear)
+        dr = self.dr
+        den = a + dr.sqrt(dr.maximum((1.0 - u) * a * a + u * b * b, 0.0))
+        x = dr.select(den > 0.0, u * (a + b) / dr.select(den > 0.0, den, 1.0), u)
+        return dr.clip(x, 0.0, 0.99999994)
+
+    def sample(self, mode: str, out: Any, kd: Any, ks: Any, H: Any, u0: Any, u12: Any, active: Any) -> tuple[Any, Any]:
+        dr, mi = self.dr, self.mi
+        sp = self.sampler(mode)
+        idx, off, w = self._corners(sp, out, H)
+        alpha = self._alpha(sp, idx, w, kd, ks)
+        lobe = u0 < alpha
+        v = dr.select(lobe, u0 / dr.select(alpha > 0.0, alpha, 1.0), 0.0)
+        # pick a node around (out, H) with probability w_c T_c
+        betas = [wc * dr.gather(mi.Float, sp["total"], ic) for ic, wc in zip(idx, w)]
+        tot = sum(betas)
+        ok = tot > 0.0
+        target = v * tot
+        node, base = idx[-1], off[-1]
+        prev = mi.Float(0.0)
+        lo_c = mi.Float(0.0)
+        hi_c = tot
+        chosen = mi.Bool(False)
+        for ic, oc, bc in zip(idx, off, betas):
+            cum = prev + bc
+            pick = ~chosen & (target < cum) & (bc > 0.0)
+            node = dr.select(pick, ic, node)
+            base = dr.select(pick, oc, base)
+            lo_c = dr.select(pick, prev, lo_c)
+            hi_c = dr.select(pick, cum, hi_c)
+            chosen = chosen | pick
+            prev = cum
+        r = dr.clip((target - lo_c) / dr.select(hi_c > lo_c, hi_c - lo_c, 1.0), 0.0, 0.99999994)
+        K = sp["na"] * sp["nb"]
+        k, _ = self.search(sp["cdf"], node * K, K, r)
+        k = dr.minimum(k, K - 1)
+        i, j = k // sp["nb"], k % sp["nb"]
+        g00, g10, g01, g11 = self._corner_values(sp, base, i, j)
+        x = self._linear(u12.x, g00 + g01, g10 + g11)
+        y = self._linear(u12.y, (1.0 - x) * g00 + x * g10, (1.0 - x) * g01 + x * g11)
+        s0, s1 = dr.gather(mi.Float, sp["sin_a"], i), dr.gather(mi.Float, sp["sin_a"], i + 1)
+        b0, b1 = dr.gather(mi.Float, sp["nodes_b"], j), dr.gather(mi.Float, sp["nodes_b"], j + 1)
+        st = dr.clip(s0 + x * (s1 - s0), -1.0, 1.0)
+        b = b0 + y * (b1 - b0)
+        ca = dr.sqrt(dr.maximum(1.0 - st * st, 0.0))
+        w_lobe = mi.Vector3f(st, ca * dr.sin(b), ca * dr.cos(b))
+        w_cos = mi.warp.square_to_cosine_hemisphere(u12)
+        use = lobe & ok
+        return dr.select(use, w_lobe, w_cos), use
+
+
 def variant_is_scalar(variant: str) -> bool:
     return variant.startswith("scalar")
 
 
-__all__ = ["register", "bsdf_class", "load_table", "PLUGIN", "variant_is_scalar"]
+__all__ = ["register", "bsdf_class", "load_table", "resolve", "tables_in_memory", "PLUGIN", "TANGENTS",
+           "variant_is_scalar"]

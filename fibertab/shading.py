@@ -25,9 +25,10 @@ direction's (θ, φ) grid (the clamped borders out to ±π/2 included) get the m
 (mean of the integrand at the 4 corners) × (the cell's solid angle); a direction is drawn by
 choosing one of the 2^k nodes around (ω_o, H) with probability w_c·T_c (w_c the interpolation
 weight, T_c the node's total mass), a cell of that node in proportion to its mass, and a point
-uniformly in solid angle inside the cell (sin θ uniform, φ uniform). The density is exact:
+of the cell with the density bilinear in (sin θ, φ) (in which dω is uniform) between the
+node's integrand values g_c at the cell's corners. The density is exact and continuous:
 
-    p_lobe(ω) = Σ_c w_c m_c(cell(ω)) / (A(cell(ω)) · Σ_c w_c T_c)          [sr⁻¹]
+    p_lobe(ω) = Σ_c w_c g_c(ω) / Σ_c w_c T_c          [sr⁻¹],  g_c bilinear in the cell of ω
 
 It is > 0 wherever the interpolated specular lobe is > 0. :func:`mixture_fraction` and
 :func:`cosine_pdf` complete the one-sample MIS (balance heuristic) of lobe and cosine sampling:
@@ -178,9 +179,21 @@ def mixture_fraction(kd: Any, ks: Any, a_d: Any, a_s: Any) -> Any:
         return np.where(tot > 0.0, spec / np.where(tot > 0.0, tot, 1.0), 0.0)
 
 
+def sample_linear(u: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """x ∈ [0, 1) with density ∝ (1 − x)·a + x·b (a, b ≥ 0, not both 0), by inversion."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = u * (a + b) / (a + np.sqrt((1.0 - u) * a * a + u * b * b))
+    return np.clip(np.where(np.isfinite(x), x, u), 0.0, np.nextafter(1.0, 0.0))
+
+
 class LobeSampler:
     """Importance sampling of one channel's lobe (see the module's docstring), for one
-    transport mode. ``cdf`` is ``(nodes, cells)`` float32, ``total`` the nodes' masses."""
+    transport mode. ``cdf`` is ``(nodes, cells)`` float32 (the cells' masses, cumulated and
+    normalised per node), ``total`` the nodes' masses.
+
+    Within a cell the density is bilinear in (sin θ, φ), the coordinates in which dω is uniform,
+    between the integrand's values at the cell's corners: continuous over the whole hemisphere.
+    """
 
     def __init__(self, table: Any, mode: str = "radiance", channel: int = 1) -> None:
         self.mode = check_mode(mode)
@@ -188,27 +201,37 @@ class LobeSampler:
         self.outer_samples = [table.axes[k].samples for k in outer]
         self.outer_dims = tuple(table.axes[k].count for k in outer)
         self.outer_strides = [int(s) for s in np.cumprod((1,) + self.outer_dims[:0:-1])[::-1]]
+        dims = table.data.shape[:-1]
+        cstrides = [int(s) for s in np.cumprod((1,) + dims[:0:-1])[::-1]]
+        self.data_strides = [cstrides[k] for k in outer]  # canonical cell strides of the outer axes
+        self.inner_strides = (cstrides[inner[0]], cstrides[inner[1]])
+        self.values = table.data.reshape(-1, 2)[:, channel]  # a view of the channel, canonical order
         a_s, b_s = table.axes[inner[0]].samples, table.axes[inner[1]].samples
         self.nodes_a, self.nodes_b = extended_nodes(a_s), extended_nodes(b_s)
         na, nb = self.nodes_a.size - 1, self.nodes_b.size - 1  # cells per axis
         self.cells = (na, nb)
         pad_a = (int(a_s[0] > -HALF_PI), int(a_s[-1] < HALF_PI))
         pad_b = (int(b_s[0] > -HALF_PI), int(b_s[-1] < HALF_PI))
-        # the integrand's factor at the extended nodes: N·ω_i unless intensity/radiance
+        # extended node -> sample index (the clamped ends repeat the outermost samples)
+        self.sample_a = np.clip(np.arange(na + 1) - pad_a[0], 0, a_s.size - 1)
+        self.sample_b = np.clip(np.arange(nb + 1) - pad_b[0], 0, b_s.size - 1)
+        # the integrand's factor at the extended nodes: N·ω_i, or 1 for intensity/radiance
         if mode == "importance" or table.quantity == "brdf":
-            factor = np.cos(self.nodes_a)[:, None] * np.cos(self.nodes_b)[None, :]
+            self.factor_a, self.factor_b = np.cos(self.nodes_a), np.cos(self.nodes_b)
         else:
-            factor = np.ones((na + 1, nb + 1))
-        sin_a = np.sin(self.nodes_a)
-        self.solid_angle = (np.diff(sin_a)[:, None] * np.diff(self.nodes_b)[None, :]).ravel()  # A of each cell
-        x = _outer_data(table, mode, channel).reshape(-1, a_s.size, b_s.size)
+            self.factor_a, self.factor_b = np.ones(na + 1), np.ones(nb + 1)
+        factor = self.factor_a[:, None] * self.factor_b[None, :]
+        self.sin_a = np.sin(self.nodes_a)
+        self.solid_angle = (np.diff(self.sin_a)[:, None] * np.diff(self.nodes_b)[None, :]).ravel()  # A of each cell
+        x = _outer_data(table, mode, channel)
+        x = x.reshape((-1,) + x.shape[-2:])
         n_nodes = x.shape[0]
         self.cdf = np.empty((n_nodes, na * nb), dtype=np.float32)
         self.total = np.empty(n_nodes, dtype=np.float64)
         block = max(1, (1 << 22) // (na * nb))
         for s in range(0, n_nodes, block):
             g = np.pad(x[s:s + block].astype(np.float64), ((0, 0), pad_a, pad_b), mode="edge") * factor
-            m = 0.25 * (g[:, :-1, :-1] + g[:, 1:, :-1] + g[:, :-1, 1:] + g[:, 1:, 1:])
+            m = 0.25 * (g[:, :-1, :-1] + g[:, 1:, :-1] + g[:, :-1, 1:] + g[:, 1:, 1:])  # ∫ bilinear / A
             m = m.reshape(m.shape[0], -1) * self.solid_angle
             c = np.cumsum(m, axis=1)
             tot = c[:, -1].copy()
@@ -220,62 +243,87 @@ class LobeSampler:
     def nbytes(self) -> int:
         return int(self.cdf.nbytes + self.total.nbytes)
 
-    def corners(self, coords: Sequence[NDArray[np.float64]]) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
-        """Flat node indices ``[n, 2^k]`` and interpolation weights of the nodes around each
-        point of the fixed direction's coordinates (clamped, as a lookup does)."""
+    def corners(self, coords: Sequence[NDArray[np.float64]]) -> tuple[NDArray[np.intp], NDArray[np.intp],
+                                                                      NDArray[np.float64]]:
+        """Node indices ``[n, 2^k]`` (of ``cdf``), their first cells in the table's data, and the
+        interpolation weights of the nodes around each point of the fixed direction's
+        coordinates (clamped, as a lookup does)."""
         from fibertab.table import locate
 
         n = coords[0].size
         idx = np.zeros((n, 1), dtype=np.intp)
+        off = np.zeros((n, 1), dtype=np.intp)
         w = np.ones((n, 1))
-        for s, x, stride in zip(self.outer_samples, coords, self.outer_strides):
+        for s, x, stride, dstride in zip(self.outer_samples, coords, self.outer_strides, self.data_strides):
             i, t = locate(s, np.asarray(x, dtype=np.float64).ravel())
             idx = np.concatenate([idx + (i * stride)[:, None], idx + ((i + 1) * stride)[:, None]], axis=1)
+            off = np.concatenate([off + (i * dstride)[:, None], off + ((i + 1) * dstride)[:, None]], axis=1)
             w = np.concatenate([w * (1.0 - t)[:, None], w * t[:, None]], axis=1)
-        return idx, w
+        return idx, off, w
 
-    def _cell(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.intp]:
+    def _cell(self, a: NDArray[np.float64], b: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
         na, nb = self.cells
         i = np.clip(np.searchsorted(self.nodes_a, a, side="right") - 1, 0, na - 1)
         j = np.clip(np.searchsorted(self.nodes_b, b, side="right") - 1, 0, nb - 1)
-        return i * nb + j
+        return i, j
 
-    def _mass(self, node: NDArray[np.intp], k: NDArray[np.intp]) -> NDArray[np.float64]:
-        hi = self.cdf[node, k].astype(np.float64)
-        lo = np.where(k > 0, self.cdf[node, np.maximum(k - 1, 0)], 0.0)
-        return (hi - lo) * self.total[node]
+    def _g(self, off: NDArray[np.intp], i: NDArray[np.intp], j: NDArray[np.intp]) -> NDArray[np.float64]:
+        # the integrand at extended node (i, j) of the node whose data starts at off
+        cell = off + self.sample_a[i] * self.inner_strides[0] + self.sample_b[j] * self.inner_strides[1]
+        return self.values[cell].astype(np.float64) * self.factor_a[i] * self.factor_b[j]
+
+    def _corner_values(self, off: NDArray[np.intp], i: NDArray[np.intp], j: NDArray[np.intp]) -> tuple:
+        return (self._g(off, i, j), self._g(off, i + 1, j), self._g(off, i, j + 1), self._g(off, i + 1, j + 1))
+
+    def _local(self, i: NDArray[np.intp], j: NDArray[np.intp], a: NDArray[np.float64],
+               b: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        s0, s1 = self.sin_a[i], self.sin_a[i + 1]
+        b0, b1 = self.nodes_b[j], self.nodes_b[j + 1]
+        x = np.clip((np.sin(a) - s0) / (s1 - s0), 0.0, 1.0)
+        y = np.clip((b - b0) / (b1 - b0), 0.0, 1.0)
+        return x, y
 
     def pdf(self, coords: Sequence[NDArray[np.float64]], a: NDArray[np.float64],
             b: NDArray[np.float64]) -> NDArray[np.float64]:
         """p_lobe [sr⁻¹] of sampled angles (a, b) = (θ, φ) given the fixed coordinates (flat)."""
-        idx, w = self.corners(coords)
-        k = self._cell(np.ravel(a), np.ravel(b))
+        idx, off, w = self.corners(coords)
+        a, b = np.ravel(a), np.ravel(b)
+        i, j = self._cell(a, b)
+        x, y = self._local(i, j, a, b)
         tot = (w * self.total[idx]).sum(axis=1)
-        num = sum(w[:, c] * self._mass(idx[:, c], k) for c in range(idx.shape[1]))
+        num = np.zeros(a.size)
+        for c in range(idx.shape[1]):
+            g00, g10, g01, g11 = self._corner_values(off[:, c], i, j)
+            num += w[:, c] * ((1 - x) * (1 - y) * g00 + x * (1 - y) * g10 + (1 - x) * y * g01 + x * y * g11)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(tot > 0, num / (np.where(tot > 0, tot, 1.0) * self.solid_angle[k]), 0.0)
+            return np.where(tot > 0, num / np.where(tot > 0, tot, 1.0), 0.0)
 
     def sample(self, coords: Sequence[NDArray[np.float64]], u0: NDArray[np.float64], u1: NDArray[np.float64],
                u2: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """Angles (θ, φ) drawn from p_lobe, and whether a draw was possible (a lobe there)."""
-        idx, w = self.corners(coords)
+        idx, off, w = self.corners(coords)
         u0 = np.ravel(u0).astype(np.float64)
         beta = w * self.total[idx]
         tot = beta.sum(axis=1)
         ok = tot > 0
         cum = np.cumsum(beta, axis=1) / np.where(ok, tot, 1.0)[:, None]
+        # the first node whose cumulated probability exceeds u0 (it has a positive one)
         c = np.minimum((cum <= u0[:, None]).sum(axis=1), idx.shape[1] - 1)
-        # skip nodes the draw cannot pick (zero weight): the first positive one at or after c
         prev = np.where(c > 0, np.take_along_axis(cum, np.maximum(c - 1, 0)[:, None], 1)[:, 0], 0.0)
         here = np.take_along_axis(cum, c[:, None], 1)[:, 0]
         v = np.clip((u0 - prev) / np.where(here > prev, here - prev, 1.0), 0.0, np.nextafter(1.0, 0.0))
         node = np.take_along_axis(idx, c[:, None], 1)[:, 0]
+        base = np.take_along_axis(off, c[:, None], 1)[:, 0]
         k = self._search(node, v)
         na, nb = self.cells
         i, j = k // nb, k % nb
-        sa0, sa1 = np.sin(self.nodes_a[i]), np.sin(self.nodes_a[i + 1])
-        a = np.arcsin(np.clip(sa0 + np.ravel(u1) * (sa1 - sa0), -1.0, 1.0))
-        b = self.nodes_b[j] + np.ravel(u2) * (self.nodes_b[j + 1] - self.nodes_b[j])
+        # a point of the cell, bilinear in (sin θ, φ) between the node's corner values
+        g00, g10, g01, g11 = self._corner_values(base, i, j)
+        x = sample_linear(np.ravel(u1), g00 + g01, g10 + g11)
+        y = sample_linear(np.ravel(u2), (1 - x) * g00 + x * g10, (1 - x) * g01 + x * g11)
+        s0, s1 = self.sin_a[i], self.sin_a[i + 1]
+        a = np.arcsin(np.clip(s0 + x * (s1 - s0), -1.0, 1.0))
+        b = self.nodes_b[j] + y * (self.nodes_b[j + 1] - self.nodes_b[j])
         return a, b, ok
 
     def _search(self, node: NDArray[np.intp], v: NDArray[np.float64]) -> NDArray[np.intp]:

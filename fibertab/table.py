@@ -145,7 +145,7 @@ def multilinear(data: NDArray, axes: Sequence[NDArray[np.float64]], coords: Sequ
     return out.reshape(shape + (nch,))
 
 
-@dataclass
+@dataclass(eq=False)  # compared and hashed by identity (the plugin keys its uploads by table)
 class Table:
     """A fibertab table in memory, symmetry unfolded.
 
@@ -452,18 +452,9 @@ class Table:
         up = (w[:, 2] > 0) & (np.broadcast_to(out, shape + (3,)).reshape(-1, 3)[:, 2] > 0)
         return np.where(up, pdf, 0.0).reshape(shape)
 
-    def sample(self, out: ArrayLike, u: ArrayLike, kd: ArrayLike = 0.5, ks: ArrayLike = 0.5,
-               H: ArrayLike | None = None, *, topology: ArrayLike | None = None,
-               mode: str = "radiance") -> tuple[NDArray, NDArray, NDArray]:
-        """Importance-sample the other direction for ``out`` (fibre-frame unit vectors ``[..., 3]``:
-        V in ``radiance`` transport, which draws L; L in ``importance`` transport, which draws V)
-        from uniform numbers ``u[..., 3]``.
-
-        One-sample MIS of the specular lobe (:class:`~fibertab.shading.LobeSampler`) and cosine
-        sampling, chosen with probability α = k_s·a_s / (k_d·a_d + k_s·a_s) from the channels'
-        albedos. Returns ``(direction [..., 3], pdf [...], weight [..., C])`` with
-        weight = f_r·(N·ω_drawn) / pdf (0 where nothing can be drawn: ``out`` below the surface).
-        """
+    def _draw(self, out: ArrayLike, u: ArrayLike, kd: ArrayLike, ks: ArrayLike, H: ArrayLike | None,
+              topology: ArrayLike | None, mode: str) -> tuple[NDArray, NDArray[np.bool_]]:
+        """The drawn directions (flat ``[n, 3]``) and whether each came from the lobe sampler."""
         from fibertab.shading import square_to_cosine_hemisphere
 
         out = np.asarray(out, dtype=np.float64)
@@ -479,9 +470,28 @@ class Table:
         lobe = uu[:, 0] < alpha
         u0 = np.where(lobe, uu[:, 0] / np.where(alpha > 0, alpha, 1.0), 0.0)
         t, p, ok = self.sampler(mode).sample(coords, u0, uu[:, 1], uu[:, 2])
-        w = np.where((lobe & ok)[:, None], direction(t, p), square_to_cosine_hemisphere(uu[:, 1], uu[:, 2]))
+        used = lobe & ok
+        return np.where(used[:, None], direction(t, p), square_to_cosine_hemisphere(uu[:, 1], uu[:, 2])), used
+
+    def sample(self, out: ArrayLike, u: ArrayLike, kd: ArrayLike = 0.5, ks: ArrayLike = 0.5,
+               H: ArrayLike | None = None, *, topology: ArrayLike | None = None,
+               mode: str = "radiance") -> tuple[NDArray, NDArray, NDArray]:
+        """Importance-sample the other direction for ``out`` (fibre-frame unit vectors ``[..., 3]``:
+        V in ``radiance`` transport, which draws L; L in ``importance`` transport, which draws V)
+        from uniform numbers ``u[..., 3]``.
+
+        One-sample MIS of the specular lobe (:class:`~fibertab.shading.LobeSampler`) and cosine
+        sampling, chosen with probability α = k_s·a_s / (k_d·a_d + k_s·a_s) from the channels'
+        albedos. Returns ``(direction [..., 3], pdf [...], weight [..., C])`` with
+        weight = f_r·(N·ω_drawn) / pdf (0 where nothing can be drawn: ``out`` below the surface).
+        """
+        out = np.asarray(out, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        shape = np.broadcast_shapes(out.shape[:-1], u.shape[:-1])
+        w, _ = self._draw(out, u, kd, ks, H, topology, mode)
         w = w.reshape(shape + (3,))
         o = np.broadcast_to(out, shape + (3,))
+        kd_, ks_ = self._colours(kd, ks, shape)
         pdf = self.pdf(o, w, kd_, ks_, H, topology=topology, mode=mode)
         value = self._value(o, w, kd_, ks_, H, topology, mode)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -531,8 +541,12 @@ def _memory_bytes() -> int | None:
 PIXEL_TYPES = {"float32": np.float32, "float16": np.float16}
 
 
-def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS) -> Table:
+def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conserve_energy: bool = False) -> Table:
     """Read a fibertab table file.
+
+    ``conserve_energy`` returns :meth:`Table.energy_conserving` of the table: the lobes scaled
+    down where an albedo exceeds 1, so that k_d + k_s ≤ 1 conserves energy (docs/FORMAT.md §9);
+    by default the values are the file's (the poster's unnormalised lobe).
 
     Foreign or damaged files raise a clear :class:`~fibertab.errors.TableFileError`: not an EXR,
     an EXR without fibertab's schema (:class:`~fibertab.errors.ForeignFileError`), another
@@ -566,7 +580,8 @@ def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS) -> Ta
         if not np.isfinite(img).all():
             bad = int(np.size(img) - np.count_nonzero(np.isfinite(img)))
             raise CorruptFileError(f"'{path}': channel {name} holds {bad} non-finite values (NaN or infinity)")
-    return _assemble(tf.meta, tf.axes, tf.channels, tf.path)
+    table = _assemble(tf.meta, tf.axes, tf.channels, tf.path)
+    return table.energy_conserving() if conserve_energy else table
 
 
 __all__ = ["Table", "load", "from_tabulated", "multilinear", "locate", "storage_to_canonical", "unfold",

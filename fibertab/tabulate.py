@@ -26,6 +26,9 @@ DEFAULT_THETA_L = 24
 DEFAULT_PHI_L = 56
 DEFAULT_THETA_V = 18
 DEFAULT_PHI_E = 64
+#: the θ and φ counts of both directions for reciprocal (spec_cos) models
+DEFAULT_RECIPROCAL_THETA = 22
+DEFAULT_RECIPROCAL_PHI = 60
 DEFAULT_HEIGHTS = 23
 #: "adapted": θ axes equally spaced up to 0.001 rad short of the poles (cell centres for BRDF
 #: tables, whose values grow like 1/cos θ_L there), φ axes at Chebyshev points, dense towards
@@ -135,10 +138,13 @@ def make_spec(
         params = m.params_type.from_mapping(params, model)
     if sampling not in SAMPLINGS:
         raise ParameterError(f"unknown sampling {sampling!r}; choose one of: {', '.join(SAMPLINGS)}")
-    n_tl = DEFAULT_THETA_L if theta_l is None else theta_l
-    n_pl = DEFAULT_PHI_L if phi_l is None else phi_l
-    n_tv = DEFAULT_THETA_V if theta_v is None else theta_v
-    n_pe = DEFAULT_PHI_E if phi_e is None else phi_e
+    # a reciprocal model (spec_cos) gets the same default axes for L and V, so that the table
+    # keeps f(L, V) = f(V, L) between its samples too
+    reciprocal = bool(getattr(params, "spec_cos", False))
+    n_tl = (DEFAULT_RECIPROCAL_THETA if reciprocal else DEFAULT_THETA_L) if theta_l is None else theta_l
+    n_pl = (DEFAULT_RECIPROCAL_PHI if reciprocal else DEFAULT_PHI_L) if phi_l is None else phi_l
+    n_tv = (DEFAULT_RECIPROCAL_THETA if reciprocal else DEFAULT_THETA_V) if theta_v is None else theta_v
+    n_pe = (DEFAULT_RECIPROCAL_PHI if reciprocal else DEFAULT_PHI_E) if phi_e is None else phi_e
 
     def theta(name: str, n: int, folded: bool = False) -> Axis:
         if sampling == "uniform" or quantity == "brdf":
