@@ -149,7 +149,7 @@ def _make_class(mi: Any) -> type:
         def __init__(self, props: Any) -> None:
             mi.BSDF.__init__(self, props)
             if "filename" not in props:
-                raise ParameterError("the fibertab BSDF needs a 'filename': the table to shade with")
+                raise ParameterError("it needs a 'filename': the table to shade with")
             self.filename = str(props["filename"])
             self.conserve_energy = bool(props.get("conserve_energy", False))
             self.path = resolve(self.filename)

@@ -193,3 +193,60 @@ def test_too_large_tables_are_refused():
         gl.Layout.plan(10**9, max_size=4096, max_layers=16)
     lay = gl.Layout.plan(35_610_624, max_size=16384, max_layers=2048)
     assert (lay.width, lay.rows, lay.layers) == (8192, 4347, 1)
+
+
+def test_the_readme_include_line_expands():
+    """The include line exactly as the README prints it, trailing comment and all."""
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    line = next(l for l in readme.splitlines() if re.match(r'\s*#include "fibertab\.glsl"', l))
+    assert "//" in line  # the README's line carries a comment
+    out = gl.expand_includes(f"#version 330 core\n{line}\nvoid main() {{}}\n")
+    assert "ft_shade_world" in out and "#include" not in out.split("\n")[1]
+    out = gl.expand_includes('#version 330 core\n#include "fibertab.glsl" /* the table */\nvoid main() {}\n')
+    assert "ft_locate" in out
+
+
+def test_gl_is_an_attribute_of_the_package():
+    """``import fibertab`` then ``fibertab.gl.upload``, without importing moderngl on import."""
+    import subprocess
+    import sys
+
+    code = ("import sys, fibertab; assert 'moderngl' not in sys.modules and 'fibertab.gl' not in sys.modules; "
+            "assert callable(fibertab.gl.upload) and callable(fibertab.shading.shade); "
+            "assert 'moderngl' not in sys.modules; print('ok')")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+
+
+def test_half_float_upload_and_half_tables(ctx, table, runtime, tmp_path):
+    """upload(dtype='f2') stores RG16F texels, half the memory, within half precision of the
+    float upload; a table exported with --precision half loads and uploads as half by default,
+    losing nothing."""
+    from fibertab.exrio import write_table
+    from fibertab.table import load
+
+    full = gl.upload(ctx, table)
+    half = gl.upload(ctx, table, dtype="f2")
+    assert full.dtype == "f4" and half.dtype == "f2"
+    assert half.data.dtype == "f2" and full.data.dtype == "f4"
+    assert 1.9 < full.nbytes / half.nbytes < 2.01
+    uniforms = {"size": (SIZE, SIZE), "light": tuple(LIGHT), "H_math": 0.9}
+    a = _render(ctx, SPHERE, full, (SIZE, SIZE), uniforms)
+    b = _render(ctx, SPHERE, half, (SIZE, SIZE), uniforms)
+    assert np.abs(a - b).max() <= 2 ** -10 * table.peaks.max()
+    for o in (full, half):
+        o.release()
+    with pytest.raises(ValueError, match="unknown texel type"):
+        gl.upload(ctx, table, dtype="f8")
+    spec = make_spec("hast2006", theta_l=8, phi_l=8, theta_v=8, phi_e=8, heights=3, precision="half")
+    path = write_table(tmp_path / "half.exr", tabulate(spec, runtime))
+    ht = load(path)
+    gpu = gl.upload(ctx, ht)
+    assert gpu.dtype == "f2"
+    got = _render(ctx, SPHERE, gpu, (SIZE, SIZE), uniforms)
+    want, inside = _sphere_reference(ht, LIGHT, 0.9)
+    assert np.abs(got[inside] - want[inside]).max() <= 1e-3 * ht.peaks.max()
+    gpu.release()

@@ -250,3 +250,185 @@ print(json.dumps({{"eval_err": float(np.abs(got - (ds[:, 0] / np.pi + ds[:, 1]))
     img = np.load(out)
     assert np.isfinite(img).all() and (img >= 0).all()
     _check_rectangle(img, rectangle_expected(small_table_path))
+
+
+# --- the plugin as a scene author meets it ------------------------------------------------------
+
+
+def _eval(bsdf, L, V, ctx=None, uv=(0.5, 0.5)):
+    return np.array(list(bsdf.eval(ctx or mi.BSDFContext(), _si(V, uv), mi.Vector3f(*L))))
+
+
+def test_filename_goes_through_the_file_resolver(scalar, small_table_path, tmp_path, monkeypatch):
+    """A relative filename in a scene file is found next to the scene, whatever the working folder."""
+    import shutil
+
+    scene_dir = tmp_path / "scene"
+    scene_dir.mkdir()
+    shutil.copy(small_table_path, scene_dir / "silk.exr")
+    (scene_dir / "ball.xml").write_text(
+        '<scene version="3.0.0"><shape type="sphere"><bsdf type="fibertab">'
+        '<string name="filename" value="silk.exr"/><float name="height" value="0.5"/>'
+        '</bsdf></shape></scene>')
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    scene = mi.load_file(str(scene_dir / "ball.xml"))
+    bsdf = scene.shapes()[0].bsdf()
+    assert Path(bsdf.path) == (scene_dir / "silk.exr").resolve()
+
+
+def test_instances_share_one_table(scalar, small_table_path, brdf_table_path):
+    """Materials that differ only in colour share the table; a second file does not evict it."""
+    import fibertab.mitsuba_plugin as plugin
+
+    a = [mi.load_dict({"type": "fibertab", "filename": str(small_table_path), "diffuse_reflectance": c})
+         for c in (0.1, 0.4, 0.7, 0.9)]
+    other = mi.load_dict({"type": "fibertab", "filename": str(brdf_table_path)})
+    again = mi.load_dict({"type": "fibertab", "filename": str(small_table_path)})
+    assert all(b.table is a[0].table for b in a[1:] + [again])
+    assert other.table is not a[0].table
+    assert plugin.tables_in_memory() >= 2
+    saved = mi.load_dict({"type": "fibertab", "filename": str(small_table_path), "conserve_energy": True})
+    assert saved.table is not a[0].table and saved.table.energy_scale[1] < 1.0
+
+
+def test_components_are_flagged_and_selectable(scalar, small_table_path, rng):
+    """Component 0 is the diffuse (DiffuseReflection), 1 the specular (GlossyReflection);
+    ctx.component and ctx.type_mask select them in eval, pdf and sample."""
+    F = mi.BSDFFlags
+    bsdf = mi.load_dict({"type": "fibertab", "filename": str(small_table_path), "height": 0.6,
+                         "diffuse_reflectance": {"type": "rgb", "value": KD}, "specular_reflectance": KS})
+    assert bsdf.component_count() == 2
+    assert bsdf.flags(0) & F.DiffuseReflection and not bsdf.flags(0) & F.GlossyReflection
+    assert bsdf.flags(1) & F.GlossyReflection and not bsdf.flags(1) & F.DiffuseReflection
+    table = load(small_table_path)
+    L, V = _upper(rng, 10), _upper(rng, 10)
+    ds = table.intensities(L, V, 0.6)
+    only_d, only_s = mi.BSDFContext(), mi.BSDFContext()
+    only_d.component, only_s.component = 0, 1
+    by_mask = mi.BSDFContext()
+    by_mask.type_mask = +F.GlossyReflection
+    for k in range(10):
+        np.testing.assert_allclose(_eval(bsdf, L[k], V[k], only_d), np.array(KD) * ds[k, 0] / np.pi, rtol=1e-5, atol=1e-8)
+        np.testing.assert_allclose(_eval(bsdf, L[k], V[k], only_s), KS * ds[k, 1] * np.ones(3), rtol=1e-5, atol=1e-8)
+        np.testing.assert_allclose(_eval(bsdf, L[k], V[k], by_mask), KS * ds[k, 1] * np.ones(3), rtol=1e-5, atol=1e-8)
+    # sampling one component samples its own distribution: the diffuse one is the cosine
+    for u in rng.random((20, 3)):
+        bs, _ = bsdf.sample(only_d, _si(V[0]), float(u[0]), mi.Point2f(u[1], u[2]))
+        assert bs.sampled_component == 0 and bs.pdf == pytest.approx(bs.wo[2] / np.pi, rel=1e-5)
+        bs, _ = bsdf.sample(only_s, _si(V[0]), float(u[0]), mi.Point2f(u[1], u[2]))
+        assert bs.sampled_component == 1
+        assert bs.pdf == pytest.approx(float(table.pdf(np.array(V[0]), np.array(bs.wo), 0.0, KS, 0.6)), rel=1e-4)
+
+
+def test_the_tangent_turns(scalar, small_table_path, rng):
+    """rotation turns the fibre tangent about the normal (dpdv = 90°), and a tangent map gives it
+    per point: the values are the loader's in the turned frame."""
+    table = load(small_table_path)
+    L, V = _upper(rng, 12), _upper(rng, 12)
+
+    def turned(w, deg):  # local vector -> fibre frame with T at deg from s
+        a = np.radians(deg)
+        c, s = np.cos(a), np.sin(a)
+        return np.stack([c * w[:, 0] + s * w[:, 1], -s * w[:, 0] + c * w[:, 1], w[:, 2]], axis=-1)
+
+    base = {"type": "fibertab", "filename": str(small_table_path), "height": 0.3,
+            "diffuse_reflectance": 0.2, "specular_reflectance": 0.8}
+    a = np.radians(35.0)
+    tmap = {"type": "rgb", "value": [0.5 + 0.5 * np.cos(a), 0.5 + 0.5 * np.sin(a), 1.0]}
+    for props, deg in (({}, 0.0), ({"tangent": "dpdv"}, 90.0), ({"rotation": 35.0}, 35.0),
+                       ({"tangent": "dpdv", "rotation": -20.0}, 70.0), ({"tangent_map": tmap}, 35.0)):
+        bsdf = mi.load_dict(dict(base, **props))
+        want = table.shade(turned(L, deg), turned(V, deg), 0.2, 0.8, 0.3)[:, 0]
+        got = np.array([_eval(bsdf, l, v)[0] for l, v in zip(L, V)])
+        np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-7, err_msg=str(props))
+    bsdf = mi.load_dict(dict(base, rotation=35.0))
+    assert not np.allclose([_eval(bsdf, l, v)[0] for l, v in zip(L, V)],
+                           table.shade(L, V, 0.2, 0.8, 0.3)[:, 0], rtol=1e-3)
+
+
+@pytest.mark.parametrize("props, message", [
+    ({}, "needs a 'filename'"),
+    ({"filename": "none.exr"}, "does not exist"),
+    ({"height": 2.5}, "height must lie"),
+    ({"tangent": "along"}, "tangent must be one of"),
+])
+def test_errors_end_in_one_clear_message(scalar, small_table_path, props, message):
+    d = {"type": "fibertab", "filename": str(small_table_path)} if "filename" not in props and props else {"type": "fibertab"}
+    d.update(props)
+    with pytest.raises(Exception) as info:
+        mi.load_dict(d)
+    text = str(info.value).strip()
+    last = text.splitlines()[-1]
+    assert message in last and last.startswith("FibertabError: fibertab BSDF: ")
+    # no traceback through the plugin's and the loader's code: the one frame that re-raises
+    assert text.count("fibertab/") <= 1 and "exrio.py" not in text and "table.py" not in text
+
+
+CHI2 = """
+import sys, json, numpy as np
+import mitsuba as mi
+mi.set_variant("llvm_ad_rgb")
+import drjit as dr
+import fibertab.mitsuba_plugin as plugin
+plugin.register()
+from mitsuba.chi2 import ChiSquareTest, BSDFAdapter, SphericalDomain
+from fibertab.table import load
+path = sys.argv[1]
+res = {}
+def wi_of(deg):
+    a = np.radians(deg)
+    return [float(np.sin(a) * 0.6), float(np.sin(a) * 0.8), float(np.cos(a))]
+for mat, kd, ks in [("specular", 0.0, 1.0), ("diffuse", 1.0, 0.0), ("mixed", 0.5, 0.5)]:
+    for inc in (0, 50, 85):
+        for rot in (0.0, 30.0):
+            for mode in ("radiance", "importance"):
+                d = {"type": "fibertab", "filename": path, "height": 0.7, "diffuse_reflectance": kd,
+                     "specular_reflectance": ks, "rotation": rot}
+                ctx = mi.BSDFContext(mi.TransportMode.Importance if mode == "importance" else mi.TransportMode.Radiance)
+                sf, pf = BSDFAdapter("fibertab", d, wi=wi_of(inc), ctx=ctx)
+                chi = ChiSquareTest(domain=SphericalDomain(), sample_func=sf, pdf_func=pf, sample_dim=3,
+                                    sample_count=1000000, res=101, ires=4)
+                ok = chi.run(quiet=True)
+                res[f"{mat} {inc}deg rot{rot:g} {mode}"] = [bool(ok), float(chi.p_value)]
+# the JIT pdf and sampler against the Python loader's, and one upload shared by two instances
+rng = np.random.default_rng(2)
+n = 400
+def upper(k):
+    return np.stack([np.sin(t := rng.uniform(-1.5, 1.5, k)), np.cos(t) * np.sin(p := rng.uniform(-1.5, 1.5, k)),
+                     np.cos(t) * np.cos(p)], axis=-1)
+V, L = upper(n), upper(n)
+b1 = mi.load_dict({"type": "fibertab", "filename": path, "height": 0.7, "diffuse_reflectance": 0.3,
+                   "specular_reflectance": 0.6})
+b2 = mi.load_dict({"type": "fibertab", "filename": path, "height": 0.7, "diffuse_reflectance": 0.9})
+si = dr.zeros(mi.SurfaceInteraction3f, n)
+si.wi = mi.Vector3f(*V.T)
+si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+table = load(path)
+got = np.array(b1.pdf(mi.BSDFContext(), si, mi.Vector3f(*L.T)))
+want = table.pdf(V, L, 0.3, 0.6, 0.7)
+res["pdf_err"] = float(np.abs(got - want).max() / want.max())
+print(json.dumps({"res": res, "shared": b1.j is b2.j}))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(_libllvm() is None, reason="Dr.Jit's llvm variants need libLLVM 19 (apt-get install -y libllvm19)")
+def test_chi_square_of_the_sampling(small_table_path):
+    """Mitsuba's own χ² test (mitsuba.chi2 with BSDFAdapter, 10^6 samples): sample() draws what
+    pdf() says, for specular-only, diffuse-only and mixed materials at normal, oblique and
+    grazing incidence, with the tangent along s and turned 30° off it, in both transport modes.
+    It needs a JIT variant (llvm_ad_rgb), run in a child process as above; the JIT pdf is the
+    Python loader's, and two instances share one upload."""
+    env = dict(os.environ, DRJIT_LIBLLVM_PATH=_libllvm())
+    proc = subprocess.run([sys.executable, "-c", CHI2, str(small_table_path)], capture_output=True, text=True,
+                          timeout=900, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    res = out["res"]
+    pdf_err = res.pop("pdf_err")
+    failed = {k: v[1] for k, v in res.items() if not (v[0] and v[1] > 0.01)}
+    assert len(res) == 36 and not failed, f"χ² rejected (p-values): {failed}"
+    assert pdf_err < 1e-4
+    assert out["shared"]
