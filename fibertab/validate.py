@@ -91,6 +91,8 @@ class Validation:
     between: list[ChannelError] = field(default_factory=list)
     n_samples: int = 0
     n_between: int = 0
+    #: the largest directional albedo per transport mode and channel (Table.max_albedo)
+    albedo: dict[str, dict[str, float]] = field(default_factory=dict)
 
     @property
     def matches_header(self) -> bool:
@@ -111,6 +113,7 @@ class Validation:
             "samples": {"points": self.n_samples, "channels": [c.to_json() for c in self.samples]},
             "between": {"points": self.n_between, "distribution": "uniform over the axes' domains",
                         "channels": [c.to_json() for c in self.between]},
+            "max_albedo": self.albedo,
         }
 
     def lines(self) -> Iterator[str]:
@@ -128,6 +131,8 @@ class Validation:
                 at = ", ".join(_fmt_input(a, c.worst[a]) for a in self.axis_names)
                 yield (f"    {c.channel:<9} {c.peak:8.4g} {c.max_abs:10.3e} {c.max_rel:9.3%} {c.rms_abs:10.3e} "
                        f"{c.rms_rel:9.3%}   ({at}) {c.worst['table']:.5g} / {c.worst['model']:.5g}")
+        for line in albedo_lines(self.albedo):
+            yield line
         if self.matches_header:
             yield (f"  the table matches its header at the samples (every channel within "
                    f"{self.tolerance:.2%} of its peak)")
@@ -213,7 +218,18 @@ def validate(source: Table | str | os.PathLike[str], *, points: int = DEFAULT_PO
     between = [rng.uniform(np.nextafter(a.domain[0], a.domain[1]), a.domain[1], points) for a in table.axes]
     got = table.eval_angles(*between[:4], between[4] if table.has_height else None)
     rep.between, rep.n_between = _errors(table, between, got, peaks), points
+    rep.albedo = table.max_albedo()
     return rep
 
 
-__all__ = ["validate", "Validation", "ChannelError", "DEFAULT_TOLERANCE", "HALF_TOLERANCE", "DEFAULT_POINTS", "DEFAULT_SAMPLES"]
+def albedo_lines(albedo: dict[str, dict[str, float]]) -> Iterator[str]:
+    """The largest directional albedo (k_d = k_s = 1, k_d/π·D̃ + k_s·S̃; docs/FORMAT.md §9)."""
+    if not albedo:
+        return
+    yield "  largest directional albedo (k_d = k_s = 1; > 1 gains energy, see FORMAT.md §9):"
+    for mode, title in (("radiance", "radiance (fixed V, over L)"), ("importance", "importance (fixed L, over V)")):
+        a = albedo[mode]
+        yield f"    {title:<30} diffuse {a['diffuse']:.4g}, specular {a['specular']:.4g}"
+
+
+__all__ = ["albedo_lines", "validate", "Validation", "ChannelError", "DEFAULT_TOLERANCE", "HALF_TOLERANCE", "DEFAULT_POINTS", "DEFAULT_SAMPLES"]

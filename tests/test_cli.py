@@ -80,8 +80,13 @@ def test_info_explains_the_table(run, tmp_path):
     r = run("info", out, "--stats")
     assert r.exit_code == 0
     for needle in ("hast2006", "exponent=20.0", "intensity", "theta_l", "phi_e", "inset nodes", "chebyshev", "nodes",
-                   "6 x 6 x 6 x 6 x 3 = 3888 cells", "rows H, theta_l, theta_v", "diffuse     min"):
+                   "6 x 6 x 6 x 6 x 3 = 3888 cells", "rows H, theta_l, theta_v", "diffuse     min",
+                   "largest directional albedo", "importance (fixed L, over V)"):
         assert needle in r.output, needle
+    from fibertab.table import load
+
+    a = load(out).max_albedo()["radiance"]["specular"]
+    assert f"specular {a:.4g}" in r.output
 
 
 def test_models_and_devices(run):

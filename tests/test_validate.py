@@ -97,6 +97,13 @@ def test_cli_report(small_table_path, run):
     assert d["channel"] == "diffuse" and d["rms_rel"] == pytest.approx(d["rms_abs"] / d["peak"])
     # the same seed gives the same points, hence the same figures as the text report
     assert f"{d['rms_rel']:.3%}" in r.output
+    # the largest directional albedo, per transport mode and channel
+    from fibertab.table import load
+
+    want = load(small_table_path).max_albedo()
+    for mode in ("radiance", "importance"):
+        assert j["max_albedo"][mode] == pytest.approx(want[mode])
+    assert "largest directional albedo" in r.output and f"specular {want['importance']['specular']:.4g}" in r.output
 
 
 def test_cli_errors(run, tmp_path, small_table_path):

@@ -233,7 +233,7 @@ def describe(doc: dict[str, Any], path: Path) -> Iterator[str]:
 @cli.command(context_settings=CONTEXT)
 @click.argument("file", type=click.Path(path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the stored JSON document as it is.")
-@click.option("--stats", is_flag=True, help="Also read the pixels and print each channel's range.")
+@click.option("--stats", is_flag=True, help="Also read the pixels and print each channel's range and largest albedo.")
 def info(file: Path, as_json: bool, stats: bool) -> None:
     """Show what the table FILE holds: model, parameters, quantity, axes and layout."""
     import numpy as np
@@ -252,10 +252,15 @@ def info(file: Path, as_json: bool, stats: bool) -> None:
         for line in describe(doc, file):
             click.echo(line)
         if stats:
+            from fibertab.table import load
+            from fibertab.validate import albedo_lines
+
             tf = exrio.read_table(file)
             for name, img in tf.channels.items():
                 v = img.astype(np.float64)
                 click.echo(f"  {name:<11} min {v.min():.6g}, max {v.max():.6g}, mean {v.mean():.6g}")
+            for line in albedo_lines(load(file).max_albedo()):
+                click.echo(line)
     except FibertabError as exc:
         raise _fail(exc) from None
 
