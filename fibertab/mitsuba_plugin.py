@@ -23,6 +23,8 @@ Properties:
   turned about n by ``rotation`` (degrees; a number or a texture); or, instead of both,
   ``tangent_map``: a texture whose RGB c gives the tangent 2c − 1 in (s, t, n) coordinates
   (projected onto the surface), as a normal map gives a normal.
+* ``sampling``: ``"mis"`` (the default: the tabulated lobe and the cosine by MIS) or ``"cosine"``
+  (cosine sampling only, for comparisons).
 * ``conserve_energy`` (false): shade with :meth:`fibertab.table.Table.energy_conserving`, so that
   k_d + k_s ≤ 1 keeps every albedo ≤ 1; by default the poster's unnormalised lobe.
 
@@ -176,6 +178,9 @@ def _make_class(mi: Any) -> type:
             self.tangent_map = props.get_texture("tangent_map") if "tangent_map" in props else None
             if self.tangent_map is not None and ("rotation" in props or "tangent" in props):
                 raise ParameterError("give either tangent_map or tangent/rotation, not both")
+            from fibertab.shading import check_strategy
+
+            self.sampling = check_strategy(str(props.get("sampling", "mis")))
             self.brdf = self.table.quantity == "brdf"
             ends = [(float(a.samples[0]), float(a.samples[-1])) for a in self.table.axes[:2]]
             self.l_ends = ends
@@ -297,10 +302,11 @@ def _make_class(mi: Any) -> type:
             kd, ks = self._colours(si, active, has_d, has_s)
             H = self._H(si, active)
             if jit:
-                p = self.j.pdf(mode, out, other, kd, ks, H, active)
+                p = self.j.pdf(mode, out, other, kd, ks, H, active, self.sampling)
             else:
                 p = float(self.table.pdf(np.array(out), np.array(other), np.array(kd), np.array(ks),
-                                         float(H) if self.table.has_height else None, mode=mode))
+                                         float(H) if self.table.has_height else None, mode=mode,
+                                         strategy=self.sampling))
             return dr.select(active, p, 0.0)
 
         def eval_pdf(self, ctx: Any, si: Any, wo: Any, active: Any = True) -> tuple[Any, Any]:
@@ -319,11 +325,11 @@ def _make_class(mi: Any) -> type:
             kd, ks = self._colours(si, active, has_d, has_s)
             H = self._H(si, active)
             if jit:
-                w, lobe = self.j.sample(mode, out, kd, ks, H, sample1, sample2, active)
+                w, lobe = self.j.sample(mode, out, kd, ks, H, sample1, sample2, active, self.sampling)
             else:
                 u = np.array([float(sample1), float(sample2[0]), float(sample2[1])])
                 wf, used = self.table._draw(np.array(out), u, np.array(kd), np.array(ks),
-                                            float(H) if self.table.has_height else None, None, mode)
+                                            float(H) if self.table.has_height else None, None, mode, self.sampling)
                 w, lobe = mi.Vector3f(*wf[0]), bool(used[0])
             bs.wo = self._from_fibre(w, c, s)
             bs.eta = 1.0
@@ -483,13 +489,16 @@ class _JitTable:
         ok = tot > 0.0
         return dr.select(ok, num / dr.select(ok, tot, 1.0), 0.0)
 
-    def pdf(self, mode: str, out: Any, other: Any, kd: Any, ks: Any, H: Any, active: Any) -> Any:
+    def pdf(self, mode: str, out: Any, other: Any, kd: Any, ks: Any, H: Any, active: Any,
+            strategy: str = "mis") -> Any:
         dr = self.dr
+        cos = dr.maximum(other.z, 0.0) * (1.0 / math.pi)
+        if strategy == "cosine":
+            return cos
         sp = self.sampler(mode)
         idx, off, w = self._corners(sp, out, H)
         alpha = self._alpha(sp, idx, w, kd, ks)
         lobe = self._lobe_pdf(sp, idx, off, w, other)
-        cos = dr.maximum(other.z, 0.0) * (1.0 / math.pi)
         return alpha * lobe + (1.0 - alpha) * cos
 
     def _linear(self, u: Any, a: Any, b: Any) -> Any:
@@ -499,8 +508,11 @@ class _JitTable:
         x = dr.select(den > 0.0, u * (a + b) / dr.select(den > 0.0, den, 1.0), u)
         return dr.clip(x, 0.0, 0.99999994)
 
-    def sample(self, mode: str, out: Any, kd: Any, ks: Any, H: Any, u0: Any, u12: Any, active: Any) -> tuple[Any, Any]:
+    def sample(self, mode: str, out: Any, kd: Any, ks: Any, H: Any, u0: Any, u12: Any, active: Any,
+               strategy: str = "mis") -> tuple[Any, Any]:
         dr, mi = self.dr, self.mi
+        if strategy == "cosine":
+            return mi.warp.square_to_cosine_hemisphere(u12), dr.zeros(mi.Bool, dr.width(u0))
         sp = self.sampler(mode)
         idx, off, w = self._corners(sp, out, H)
         alpha = self._alpha(sp, idx, w, kd, ks)

@@ -49,6 +49,8 @@ from fibertab.errors import ParameterError
 INV_PI = 1.0 / math.pi
 HALF_PI = 0.5 * math.pi
 TRANSPORT_MODES = ("radiance", "importance")
+#: how the other direction is drawn: MIS of the tabulated lobe and the cosine, or the cosine only
+STRATEGIES = ("mis", "cosine")
 #: Gauss–Legendre points per interval between samples in the albedo quadrature
 _GL_POINTS = 16
 
@@ -57,6 +59,12 @@ def check_mode(mode: str) -> str:
     if mode not in TRANSPORT_MODES:
         raise ParameterError(f"unknown transport mode {mode!r}; choose one of: {', '.join(TRANSPORT_MODES)}")
     return mode
+
+
+def check_strategy(strategy: str) -> str:
+    if strategy not in STRATEGIES:
+        raise ParameterError(f"unknown sampling strategy {strategy!r}; choose one of: {', '.join(STRATEGIES)}")
+    return strategy
 
 
 def shade(i_d: Any, i_s: Any, kd: Any, ks: Any) -> Any:

@@ -393,8 +393,11 @@ class Table:
             coords.append(np.broadcast_to(h, shape).ravel())
         return coords
 
-    def _alpha(self, coords: list, kd: NDArray, ks: NDArray, mode: str) -> NDArray[np.float64]:
-        from fibertab.shading import INV_PI, mixture_fraction, raw_albedo
+    def _alpha(self, coords: list, kd: NDArray, ks: NDArray, mode: str, strategy: str = "mis") -> NDArray[np.float64]:
+        from fibertab.shading import INV_PI, check_strategy, mixture_fraction, raw_albedo
+
+        if check_strategy(strategy) == "cosine":
+            return np.zeros(coords[0].size)
 
         key = "raw_" + mode
         if key not in self._albedo:
@@ -433,9 +436,11 @@ class Table:
         return np.broadcast_to(kd, shape + (c,)), np.broadcast_to(ks, shape + (c,))
 
     def pdf(self, out: ArrayLike, other: ArrayLike, kd: ArrayLike = 0.5, ks: ArrayLike = 0.5,
-            H: ArrayLike | None = None, *, topology: ArrayLike | None = None, mode: str = "radiance") -> NDArray:
+            H: ArrayLike | None = None, *, topology: ArrayLike | None = None, mode: str = "radiance",
+            strategy: str = "mis") -> NDArray:
         """The solid-angle density [sr⁻¹] with which :meth:`sample` draws ``other`` given ``out``
-        (fibre-frame unit vectors ``[..., 3]``): α·p_lobe + (1 − α)·(N·ω)/π."""
+        (fibre-frame unit vectors ``[..., 3]``): α·p_lobe + (1 − α)·(N·ω)/π (α = 0 with
+        ``strategy="cosine"``)."""
         from fibertab.shading import cosine_pdf
 
         out = np.asarray(out, dtype=np.float64)
@@ -444,7 +449,7 @@ class Table:
         n = math.prod(shape)
         coords = self._fixed(out, H, topology, shape)
         kd_, ks_ = self._colours(kd, ks, shape)
-        alpha = self._alpha(coords, kd_.reshape(n, -1), ks_.reshape(n, -1), mode)
+        alpha = self._alpha(coords, kd_.reshape(n, -1), ks_.reshape(n, -1), mode, strategy)
         w = np.broadcast_to(other, shape + (3,)).reshape(-1, 3)
         t, p = angles(w)
         lobe = self.sampler(mode).pdf(coords, t, p)
@@ -453,7 +458,7 @@ class Table:
         return np.where(up, pdf, 0.0).reshape(shape)
 
     def _draw(self, out: ArrayLike, u: ArrayLike, kd: ArrayLike, ks: ArrayLike, H: ArrayLike | None,
-              topology: ArrayLike | None, mode: str) -> tuple[NDArray, NDArray[np.bool_]]:
+              topology: ArrayLike | None, mode: str, strategy: str = "mis") -> tuple[NDArray, NDArray[np.bool_]]:
         """The drawn directions (flat ``[n, 3]``) and whether each came from the lobe sampler."""
         from fibertab.shading import square_to_cosine_hemisphere
 
@@ -465,7 +470,7 @@ class Table:
         n = math.prod(shape)
         coords = self._fixed(out, H, topology, shape)
         kd_, ks_ = self._colours(kd, ks, shape)
-        alpha = self._alpha(coords, kd_.reshape(n, -1), ks_.reshape(n, -1), mode)
+        alpha = self._alpha(coords, kd_.reshape(n, -1), ks_.reshape(n, -1), mode, strategy)
         uu = np.broadcast_to(u, shape + (3,)).reshape(-1, 3)
         lobe = uu[:, 0] < alpha
         u0 = np.where(lobe, uu[:, 0] / np.where(alpha > 0, alpha, 1.0), 0.0)
@@ -475,24 +480,25 @@ class Table:
 
     def sample(self, out: ArrayLike, u: ArrayLike, kd: ArrayLike = 0.5, ks: ArrayLike = 0.5,
                H: ArrayLike | None = None, *, topology: ArrayLike | None = None,
-               mode: str = "radiance") -> tuple[NDArray, NDArray, NDArray]:
+               mode: str = "radiance", strategy: str = "mis") -> tuple[NDArray, NDArray, NDArray]:
         """Importance-sample the other direction for ``out`` (fibre-frame unit vectors ``[..., 3]``:
         V in ``radiance`` transport, which draws L; L in ``importance`` transport, which draws V)
         from uniform numbers ``u[..., 3]``.
 
         One-sample MIS of the specular lobe (:class:`~fibertab.shading.LobeSampler`) and cosine
         sampling, chosen with probability α = k_s·a_s / (k_d·a_d + k_s·a_s) from the channels'
-        albedos. Returns ``(direction [..., 3], pdf [...], weight [..., C])`` with
+        albedos (``strategy="cosine"``: cosine sampling only, the strategy before tables had a
+        sampler). Returns ``(direction [..., 3], pdf [...], weight [..., C])`` with
         weight = f_r·(N·ω_drawn) / pdf (0 where nothing can be drawn: ``out`` below the surface).
         """
         out = np.asarray(out, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
         shape = np.broadcast_shapes(out.shape[:-1], u.shape[:-1])
-        w, _ = self._draw(out, u, kd, ks, H, topology, mode)
+        w, _ = self._draw(out, u, kd, ks, H, topology, mode, strategy)
         w = w.reshape(shape + (3,))
         o = np.broadcast_to(out, shape + (3,))
         kd_, ks_ = self._colours(kd, ks, shape)
-        pdf = self.pdf(o, w, kd_, ks_, H, topology=topology, mode=mode)
+        pdf = self.pdf(o, w, kd_, ks_, H, topology=topology, mode=mode, strategy=strategy)
         value = self._value(o, w, kd_, ks_, H, topology, mode)
         with np.errstate(divide="ignore", invalid="ignore"):
             weight = np.where((pdf > 0)[..., None], value / np.where(pdf > 0, pdf, 1.0)[..., None], 0.0)
