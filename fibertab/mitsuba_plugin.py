@@ -304,9 +304,9 @@ def _make_class(mi: Any) -> type:
             if jit:
                 p = self.j.pdf(mode, out, other, kd, ks, H, active, self.sampling)
             else:
-                p = float(self.table.pdf(np.array(out), np.array(other), np.array(kd), np.array(ks),
-                                         float(H) if self.table.has_height else None, mode=mode,
-                                         strategy=self.sampling))
+                p = self.table.pdf_one((out[0], out[1], out[2]), (other[0], other[1], other[2]),
+                                       (kd[0] + kd[1] + kd[2]) / 3.0, (ks[0] + ks[1] + ks[2]) / 3.0,
+                                       float(H), mode, self.sampling)
             return dr.select(active, p, 0.0)
 
         def eval_pdf(self, ctx: Any, si: Any, wo: Any, active: Any = True) -> tuple[Any, Any]:
@@ -327,10 +327,10 @@ def _make_class(mi: Any) -> type:
             if jit:
                 w, lobe = self.j.sample(mode, out, kd, ks, H, sample1, sample2, active, self.sampling)
             else:
-                u = np.array([float(sample1), float(sample2[0]), float(sample2[1])])
-                wf, used = self.table._draw(np.array(out), u, np.array(kd), np.array(ks),
-                                            float(H) if self.table.has_height else None, None, mode, self.sampling)
-                w, lobe = mi.Vector3f(*wf[0]), bool(used[0])
+                wf, lobe = self.table.draw_one((out[0], out[1], out[2]), (sample1, sample2[0], sample2[1]),
+                                               (kd[0] + kd[1] + kd[2]) / 3.0, (ks[0] + ks[1] + ks[2]) / 3.0,
+                                               float(H), mode, self.sampling)
+                w = mi.Vector3f(*wf)
             bs.wo = self._from_fibre(w, c, s)
             bs.eta = 1.0
             bs.sampled_component = dr.select(lobe, mi.UInt32(1), mi.UInt32(0))

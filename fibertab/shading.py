@@ -38,6 +38,7 @@ Memory: one float32 per cell of the sampled grid and node, about half of the tab
 
 from __future__ import annotations
 
+import bisect
 import math
 from typing import Any, Sequence
 
@@ -347,5 +348,128 @@ class LobeSampler:
         return lo
 
 
-__all__ = ["shade", "albedo", "raw_albedo", "hat_weights", "LobeSampler", "cosine_pdf", "mixture_fraction",
+class ScalarSampler:
+    """:class:`LobeSampler`'s density and draws for one point at a time in plain Python (for
+    renderers that shade point by point, such as Mitsuba's scalar variants): the same numbers as
+    the vectorised path, without NumPy's per-call overhead. ``raw`` is :func:`raw_albedo`."""
+
+    def __init__(self, ls: LobeSampler, raw: NDArray[np.float64]) -> None:
+        self.outer = [s.tolist() for s in ls.outer_samples]
+        self.strides = list(ls.outer_strides)
+        self.dstrides = list(ls.data_strides)
+        self.sa, self.sb = ls.inner_strides
+        self.values = memoryview(np.ascontiguousarray(ls.values, dtype=np.float32))
+        self.cdf = memoryview(ls.cdf.reshape(-1))
+        self.total = ls.total.tolist()
+        flat = raw.reshape(-1, 2)
+        self.a_d = (flat[:, 0] * INV_PI).tolist()
+        self.a_s = flat[:, 1].tolist()
+        self.nodes_a, self.nodes_b = ls.nodes_a.tolist(), ls.nodes_b.tolist()
+        self.sin_a = ls.sin_a.tolist()
+        self.map_a, self.map_b = ls.sample_a.tolist(), ls.sample_b.tolist()
+        self.fa, self.fb = ls.factor_a.tolist(), ls.factor_b.tolist()
+        self.na, self.nb = ls.cells
+        self.K = self.na * self.nb
+
+    def corners(self, coords: Sequence[float]) -> list[tuple[int, int, float]]:
+        """(node, first data cell, weight) of the nodes around the fixed coordinates."""
+        out = [(0, 0, 1.0)]
+        for s, x, st, ds in zip(self.outer, coords, self.strides, self.dstrides):
+            x = min(max(x, s[0]), s[-1])
+            i = min(max(bisect.bisect_right(s, x) - 1, 0), len(s) - 2)
+            t = (x - s[i]) / (s[i + 1] - s[i])
+            out = [(n + i * st, o + i * ds, w * (1.0 - t)) for n, o, w in out] + \
+                  [(n + (i + 1) * st, o + (i + 1) * ds, w * t) for n, o, w in out]
+        return out
+
+    def alpha(self, corners: list[tuple[int, int, float]], kd: float, ks: float) -> float:
+        a_d = sum(w * self.a_d[n] for n, _, w in corners)
+        a_s = sum(w * self.a_s[n] for n, _, w in corners)
+        tot = kd * a_d + ks * a_s
+        return ks * a_s / tot if tot > 0.0 else 0.0
+
+    def _g(self, off: int, i: int, j: int) -> float:
+        return self.values[off + self.map_a[i] * self.sa + self.map_b[j] * self.sb] * self.fa[i] * self.fb[j]
+
+    def _cell(self, a: float, b: float) -> tuple[int, int]:
+        i = min(max(bisect.bisect_right(self.nodes_a, a) - 1, 0), self.na - 1)
+        j = min(max(bisect.bisect_right(self.nodes_b, b) - 1, 0), self.nb - 1)
+        return i, j
+
+    def pdf(self, corners: list[tuple[int, int, float]], w: Sequence[float]) -> float:
+        """p_lobe [sr⁻¹] of the fibre-frame unit vector w."""
+        sin_t = min(max(w[0], -1.0), 1.0)
+        b = math.atan2(w[1], w[2])
+        i, j = self._cell(math.asin(sin_t), b)
+        s0, s1 = self.sin_a[i], self.sin_a[i + 1]
+        b0, b1 = self.nodes_b[j], self.nodes_b[j + 1]
+        x = min(max((sin_t - s0) / (s1 - s0), 0.0), 1.0)
+        y = min(max((b - b0) / (b1 - b0), 0.0), 1.0)
+        num = tot = 0.0
+        for n, o, c in corners:
+            g = (1 - x) * (1 - y) * self._g(o, i, j) + x * (1 - y) * self._g(o, i + 1, j) \
+                + (1 - x) * y * self._g(o, i, j + 1) + x * y * self._g(o, i + 1, j + 1)
+            num += c * g
+            tot += c * self.total[n]
+        return num / tot if tot > 0.0 else 0.0
+
+    def sample(self, corners: list[tuple[int, int, float]], u0: float, u1: float,
+               u2: float) -> tuple[float, float, float] | None:
+        """A fibre-frame unit vector drawn from p_lobe, or None where there is no lobe."""
+        betas = [c * self.total[n] for n, _, c in corners]
+        tot = sum(betas)
+        if not tot > 0.0:
+            return None
+        target = u0 * tot
+        cum = 0.0
+        pick = len(corners) - 1
+        lo_c = 0.0
+        for k, bk in enumerate(betas):
+            if bk > 0.0 and target < cum + bk:
+                pick, lo_c = k, cum
+                break
+            cum += bk
+        node, off, _ = corners[pick]
+        v = min(max((target - lo_c) / betas[pick], 0.0), 0.9999999999999999) if betas[pick] > 0 else 0.0
+        # the first cell with cdf > v in the node's row
+        base = node * self.K
+        lo, hi = 0, self.K - 1
+        cdf = self.cdf
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if cdf[base + mid] <= v:
+                lo = mid + 1
+            else:
+                hi = mid
+        i, j = divmod(lo, self.nb)
+        g00, g10, g01, g11 = self._g(off, i, j), self._g(off, i + 1, j), self._g(off, i, j + 1), self._g(off, i + 1, j + 1)
+        x = _linear1(u1, g00 + g01, g10 + g11)
+        y = _linear1(u2, (1 - x) * g00 + x * g10, (1 - x) * g01 + x * g11)
+        s0, s1 = self.sin_a[i], self.sin_a[i + 1]
+        st = min(max(s0 + x * (s1 - s0), -1.0), 1.0)
+        b = self.nodes_b[j] + y * (self.nodes_b[j + 1] - self.nodes_b[j])
+        ct = math.sqrt(max(1.0 - st * st, 0.0))
+        return st, ct * math.sin(b), ct * math.cos(b)
+
+
+def _linear1(u: float, a: float, b: float) -> float:
+    den = a + math.sqrt(max((1.0 - u) * a * a + u * b * b, 0.0))
+    x = u * (a + b) / den if den > 0.0 else u
+    return min(max(x, 0.0), 0.9999999999999999)
+
+
+def cosine_hemisphere1(u1: float, u2: float) -> tuple[float, float, float]:
+    """:func:`square_to_cosine_hemisphere` for one point."""
+    a, b = 2.0 * u1 - 1.0, 2.0 * u2 - 1.0
+    if a == 0.0 and b == 0.0:
+        return 0.0, 0.0, 1.0
+    if abs(a) > abs(b):
+        r, ang = a, 0.25 * math.pi * (b / a)
+    else:
+        r, ang = b, 0.5 * math.pi - 0.25 * math.pi * (a / b)
+    x, y = r * math.cos(ang), r * math.sin(ang)
+    return x, y, math.sqrt(max(1.0 - x * x - y * y, 0.0))
+
+
+__all__ = ["ScalarSampler", "cosine_hemisphere1", "check_strategy", "STRATEGIES", "shade", "albedo", "raw_albedo", "hat_weights", "LobeSampler", "cosine_pdf", "mixture_fraction",
            "square_to_cosine_hemisphere", "TRANSPORT_MODES", "INV_PI"]

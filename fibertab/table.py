@@ -385,6 +385,52 @@ class Table:
             self._samplers[mode] = LobeSampler(self, mode)
         return self._samplers[mode]
 
+    def scalar_sampler(self, mode: str = "radiance") -> Any:
+        """The :class:`~fibertab.shading.ScalarSampler` of :meth:`sampler` (one point at a time)."""
+        from fibertab.shading import ScalarSampler, raw_albedo
+
+        key = "scalar_" + mode
+        if key not in self._samplers:
+            raw_key = "raw_" + mode
+            if raw_key not in self._albedo:
+                self._albedo[raw_key] = raw_albedo(self, mode)
+            self._samplers[key] = ScalarSampler(self.sampler(mode), self._albedo[raw_key])
+        return self._samplers[key]
+
+    def _fixed_one(self, out: Sequence[float], H: float | None) -> list[float]:
+        t = math.asin(min(max(out[0], -1.0), 1.0))
+        p = math.atan2(out[1], out[2])
+        return [t, p] if not self.has_height else [t, p, float(H if H is not None else 0.0)]
+
+    def pdf_one(self, out: Sequence[float], other: Sequence[float], kd: float, ks: float, H: float | None,
+                mode: str = "radiance", strategy: str = "mis") -> float:
+        """:meth:`pdf` for one pair of fibre-frame directions given as floats (k_d, k_s the mean
+        of the colours; H the effective height): the same value, in plain Python."""
+        if not (out[2] > 0.0 and other[2] > 0.0):
+            return 0.0
+        cos = other[2] / math.pi
+        if strategy == "cosine":
+            return cos
+        ss = self.scalar_sampler(mode)
+        corners = ss.corners(self._fixed_one(out, H))
+        alpha = ss.alpha(corners, kd, ks)
+        return alpha * ss.pdf(corners, other) + (1.0 - alpha) * cos if alpha > 0.0 else cos
+
+    def draw_one(self, out: Sequence[float], u: Sequence[float], kd: float, ks: float, H: float | None,
+                 mode: str = "radiance", strategy: str = "mis") -> tuple[tuple[float, float, float], bool]:
+        """:meth:`sample`'s direction for one point (floats), and whether the lobe drew it."""
+        from fibertab.shading import cosine_hemisphere1
+
+        if strategy != "cosine":
+            ss = self.scalar_sampler(mode)
+            corners = ss.corners(self._fixed_one(out, H))
+            alpha = ss.alpha(corners, kd, ks)
+            if u[0] < alpha:
+                w = ss.sample(corners, u[0] / alpha, u[1], u[2])
+                if w is not None:
+                    return w, True
+        return cosine_hemisphere1(u[1], u[2]), False
+
     def _fixed(self, out: Any, H: ArrayLike | None, topology: ArrayLike | None, shape: tuple[int, ...]) -> list:
         t, p = angles(np.broadcast_to(np.asarray(out, dtype=np.float64), shape + (3,)))
         coords = [t.ravel(), p.ravel()]

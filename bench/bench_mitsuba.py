@@ -1,0 +1,85 @@
+"""Render time of the Mitsuba plugin against Mitsuba's own ``roughconductor`` on the same scene.
+
+    python bench/bench_mitsuba.py [--variants scalar_rgb,llvm_ad_rgb] [--size 48] [--spp 8] [--table FILE]
+
+The scene: a sphere lit by a constant environment and one directional light, a path tracer of
+depth 3 (light and BSDF sampling with MIS), the BSDF either ``roughconductor`` (GGX, α = 0.2) or
+``fibertab`` (k_d = 0.3, k_s = 0.6, H = 0.8) with a 4-D table of the default angle axes
+(tabulated unless --table is given). Each render runs twice and the second time counts (the
+first compiles Dr.Jit's kernels in JIT variants, builds the sampler). Prints seconds per render
+and the ratio fibertab / roughconductor per variant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+CHILD = """
+import sys, time, json
+import mitsuba as mi
+mi.set_variant(sys.argv[1])
+import fibertab.mitsuba_plugin as plugin
+plugin.register()
+size, spp, path = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+def scene(bsdf):
+    return mi.load_dict({
+        "type": "scene", "integrator": {"type": "path", "max_depth": 3},
+        "sensor": {"type": "perspective", "fov": 30,
+                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": size, "height": size, "pixel_format": "rgb"},
+                   "sampler": {"type": "independent", "sample_count": spp}},
+        "sky": {"type": "constant", "radiance": 0.5},
+        "sun": {"type": "directional", "direction": [-0.3, -0.5, -0.8], "irradiance": 2.0},
+        "ball": {"type": "sphere", "bsdf": bsdf}})
+out = {}
+for name, bsdf in (("roughconductor", {"type": "roughconductor", "alpha": 0.2}),
+                   ("fibertab", {"type": "fibertab", "filename": path, "height": 0.8,
+                                 "diffuse_reflectance": 0.3, "specular_reflectance": 0.6})):
+    sc = scene(bsdf)
+    times = []
+    for k in range(2):
+        t0 = time.perf_counter()
+        img = mi.render(sc, seed=k)
+        mi.Float(0) if sys.argv[1].startswith("scalar") else __import__("drjit").eval(img)
+        times.append(time.perf_counter() - t0)
+    out[name] = times[-1]
+print(json.dumps(out))
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--variants", default="scalar_rgb,llvm_ad_rgb")
+    ap.add_argument("--size", type=int, default=48)
+    ap.add_argument("--spp", type=int, default=8)
+    ap.add_argument("--table", default=None)
+    args = ap.parse_args()
+    import json
+
+    path = args.table
+    if path is None:
+        from fibertab.exrio import write_table
+        from fibertab.tabulate import make_spec, tabulate
+
+        path = str(write_table(os.path.join(tempfile.mkdtemp(), "silk.exr"), tabulate(make_spec(height=0.8))))
+    print(f"bench_mitsuba on {platform.processor() or platform.machine()}: sphere {args.size}x{args.size}, "
+          f"{args.spp} spp, path depth 3, table {path}")
+    for variant in args.variants.split(","):
+        proc = subprocess.run([sys.executable, "-c", CHILD, variant, str(args.size), str(args.spp), path],
+                              capture_output=True, text=True, timeout=3600)
+        if proc.returncode != 0:
+            print(f"  {variant}: failed: {proc.stderr.strip().splitlines()[-1] if proc.stderr else proc.returncode}")
+            continue
+        t = json.loads(proc.stdout.strip().splitlines()[-1])
+        print(f"  {variant}: roughconductor {t['roughconductor']:.3f} s, fibertab {t['fibertab']:.3f} s: "
+              f"{t['fibertab'] / t['roughconductor']:.1f}x")
+
+
+if __name__ == "__main__":
+    main()
