@@ -22,7 +22,9 @@ Properties:
   t = n × s, n): ``tangent`` = ``"dpdu"`` (the default: fibres along u) or ``"dpdv"``; then
   turned about n by ``rotation`` (degrees; a number or a texture); or, instead of both,
   ``tangent_map``: a texture whose RGB c gives the tangent 2c − 1 in (s, t, n) coordinates
-  (projected onto the surface), as a normal map gives a normal.
+  (projected onto the surface), as a normal map gives a normal; or ``tangent_axis``: a
+  world-space direction projected onto the surface at each point (smooth on meshes without UVs,
+  whose ∂p/∂u is per triangle).
 * ``sampling``: ``"mis"`` (the default: the tabulated lobe and the cosine by MIS) or ``"cosine"``
   (cosine sampling only, for comparisons).
 * ``conserve_energy`` (false): shade with :meth:`fibertab.table.Table.energy_conserving`, so that
@@ -176,8 +178,16 @@ def _make_class(mi: Any) -> type:
                 self.rotation = props.get_texture("rotation") if props.type("rotation") != mi.Properties.Type.Float \
                     else float(props["rotation"])
             self.tangent_map = props.get_texture("tangent_map") if "tangent_map" in props else None
-            if self.tangent_map is not None and ("rotation" in props or "tangent" in props):
-                raise ParameterError("give either tangent_map or tangent/rotation, not both")
+            self.tangent_axis = None
+            if "tangent_axis" in props:
+                ax = [float(x) for x in props["tangent_axis"]]
+                norm = math.sqrt(sum(x * x for x in ax))
+                if len(ax) != 3 or not norm > 0.0:
+                    raise ParameterError(f"tangent_axis must be a non-zero 3-D vector; got {ax}")
+                self.tangent_axis = mi.Vector3f(*(x / norm for x in ax))
+            given = [k for k in ("tangent_map", "tangent_axis") if k in props]
+            if len(given) > 1 or (given and ("rotation" in props or "tangent" in props)):
+                raise ParameterError("give one of tangent_map, tangent_axis, or tangent/rotation")
             from fibertab.shading import check_strategy
 
             self.sampling = check_strategy(str(props.get("sampling", "mis")))
@@ -199,6 +209,11 @@ def _make_class(mi: Any) -> type:
                 r = dr.sqrt(x * x + y * y)
                 ok = r > 1e-8
                 return dr.select(ok, x / dr.select(ok, r, 1.0), 1.0), dr.select(ok, y / dr.select(ok, r, 1.0), 0.0)
+            if self.tangent_axis is not None:  # a world direction projected onto the surface
+                a = si.to_local(self.tangent_axis)
+                r = dr.sqrt(a.x * a.x + a.y * a.y)
+                ok = r > 1e-8
+                return dr.select(ok, a.x / dr.select(ok, r, 1.0), 1.0), dr.select(ok, a.y / dr.select(ok, r, 1.0), 0.0)
             angle: Any = 0.5 * math.pi if self.tangent == "dpdv" else 0.0
             if self.rotation is not None:
                 rot = self.rotation if isinstance(self.rotation, float) else self.rotation.eval_1(si, active)

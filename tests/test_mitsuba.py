@@ -343,6 +343,13 @@ def test_the_tangent_turns(scalar, small_table_path, rng):
         want = table.shade(turned(L, deg), turned(V, deg), 0.2, 0.8, 0.3)[:, 0]
         got = np.array([_eval(bsdf, l, v)[0] for l, v in zip(L, V)])
         np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-7, err_msg=str(props))
+    # a world axis, projected onto the surface (the shading frame here is the world's)
+    axis = {"tangent_axis": [np.cos(a), np.sin(a), 0.7]}
+    bsdf = mi.load_dict(dict(base, **axis))
+    want = table.shade(turned(L, 35.0), turned(V, 35.0), 0.2, 0.8, 0.3)[:, 0]
+    np.testing.assert_allclose([_eval(bsdf, l, v)[0] for l, v in zip(L, V)], want, rtol=2e-5, atol=1e-7)
+    with pytest.raises(Exception, match="give one of"):
+        mi.load_dict(dict(base, tangent_axis=[0, 1, 0], rotation=10.0))
     bsdf = mi.load_dict(dict(base, rotation=35.0))
     assert not np.allclose([_eval(bsdf, l, v)[0] for l, v in zip(L, V)],
                            table.shade(L, V, 0.2, 0.8, 0.3)[:, 0], rtol=1e-3)
@@ -432,3 +439,26 @@ def test_chi_square_of_the_sampling(small_table_path):
     assert len(res) == 36 and not failed, f"χ² rejected (p-values): {failed}"
     assert pdf_err < 1e-4
     assert out["shared"]
+
+
+def test_white_furnace_with_conserve_energy(scalar, small_table_path, rng):
+    """conserve_energy with k_d + k_s ≤ 1: the sampled albedo (mean weight) stays ≤ 1 at normal,
+    oblique and grazing incidence in both transport modes; without it the adjoint gains energy."""
+    def albedo(bsdf, wi, mode, n=1500):
+        ctx = mi.BSDFContext(mode)
+        w = np.array([bsdf.sample(ctx, _si(wi), float(u[0]), mi.Point2f(u[1], u[2]))[1][0]
+                      for u in rng.random((n, 3))])
+        return w.mean(), w.std() / np.sqrt(n)
+
+    props = {"type": "fibertab", "filename": str(small_table_path), "height": 0.3,
+             "diffuse_reflectance": 0.4, "specular_reflectance": 0.6}
+    safe = mi.load_dict(dict(props, conserve_energy=True))
+    grazing = direction(load(small_table_path).axes[0].samples[-1], 0.0)  # the outermost θ_L sample, near T
+    for wi in ((0.0, 0.0, 1.0), (0.5, 0.3, 0.81), tuple(grazing)):
+        wi = np.array(wi) / np.linalg.norm(wi)
+        for mode in (mi.TransportMode.Radiance, mi.TransportMode.Importance):
+            mean, err = albedo(safe, wi, mode)
+            assert mean <= 1.0 + 4 * err, (wi, mode, mean)
+    mean, err = albedo(mi.load_dict(dict(props, diffuse_reflectance=0.0, specular_reflectance=1.0)), grazing,
+                       mi.TransportMode.Importance)
+    assert mean > 1.0 + 4 * err
