@@ -42,8 +42,11 @@ and ``ctx.component``: 0 = the diffuse (``DiffuseReflection``), 1 = the specular
 (``GlossyReflection``). ``sample`` draws wo by one-sample MIS of the tabulated specular lobe and
 the cosine distribution (:mod:`fibertab.shading`), ``pdf`` is that mixture's exact density.
 
-JIT variants run the lookup and the sampler with Dr.Jit gathers; scalar variants call the
-Python loader (:meth:`~fibertab.table.Table.lookup`, :meth:`~fibertab.table.Table.sample`).
+JIT variants run the lookup and the sampler with Dr.Jit gathers (bench/bench_mitsuba.py: about
+5x the time of ``roughconductor``); scalar variants call the Python loader's one-point paths
+(:meth:`~fibertab.table.Table.lookup`, :meth:`~fibertab.table.Table.pdf_one`,
+:meth:`~fibertab.table.Table.draw_one`), tens of microseconds per call, far slower than a
+built-in plugin: render with a JIT variant where speed matters.
 """
 
 from __future__ import annotations

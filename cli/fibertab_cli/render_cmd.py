@@ -91,7 +91,7 @@ class _Phases:
 @click.option("-n", "--exponent", type=float,
               help="Specular exponent of every model [default: the given tables', else 20].")
 @click.option("--diffuse", default=_triple(_DEFAULTS.diffuse), show_default=True, metavar="R,G,B",
-              help="Diffuse colour k_d (linear).")
+              help="Diffuse colour k_d (linear): the fibres' albedo, shaded as k_d/π (FORMAT.md §9).")
 @click.option("--specular", default=_triple(_DEFAULTS.specular), show_default=True, metavar="R,G,B",
               help="Specular colour k_s (linear).")
 @click.option("--ambient", type=float, default=_DEFAULTS.ambient, show_default=True, help="Ambient light, times k_d.")
