@@ -5,9 +5,10 @@
 The scene: a sphere lit by a constant environment and one directional light, a path tracer of
 depth 3 (light and BSDF sampling with MIS), the BSDF either ``roughconductor`` (GGX, α = 0.2) or
 ``fibertab`` (k_d = 0.3, k_s = 0.6, H = 0.8) with a 4-D table of the default angle axes
-(tabulated unless --table is given). Each render runs twice and the second time counts (the
+(tabulated unless --table is given), and a trivial Python BSDF (a constant cosine lobe), the
+floor of what any Python plugin costs. Each render runs twice and the second time counts (the
 first compiles Dr.Jit's kernels in JIT variants, builds the sampler). Prints seconds per render
-and the ratio fibertab / roughconductor per variant.
+and the ratios to roughconductor per variant.
 """
 
 from __future__ import annotations
@@ -36,8 +37,32 @@ def scene(bsdf):
         "sky": {"type": "constant", "radiance": 0.5},
         "sun": {"type": "directional", "direction": [-0.3, -0.5, -0.8], "irradiance": 2.0},
         "ball": {"type": "sphere", "bsdf": bsdf}})
+class Trivial(mi.BSDF):
+    # the least a Python BSDF does: a constant cosine lobe (the floor of the trampolines' cost)
+    def __init__(self, props):
+        mi.BSDF.__init__(self, props)
+        self.m_flags = mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.FrontSide
+        self.m_components = [self.m_flags]
+    def sample(self, ctx, si, s1, s2, active=True):
+        bs = mi.BSDFSample3f()
+        bs.wo = mi.warp.square_to_cosine_hemisphere(s2)
+        bs.pdf = mi.warp.square_to_cosine_hemisphere_pdf(bs.wo)
+        bs.eta = 1.0
+        bs.sampled_type = mi.UInt32(+mi.BSDFFlags.DiffuseReflection)
+        bs.sampled_component = mi.UInt32(0)
+        return bs, mi.Color3f(0.5)
+    def eval(self, ctx, si, wo, active=True):
+        return mi.Color3f(0.5) * mi.warp.square_to_cosine_hemisphere_pdf(wo)
+    def pdf(self, ctx, si, wo, active=True):
+        return mi.warp.square_to_cosine_hemisphere_pdf(wo)
+    def eval_pdf(self, ctx, si, wo, active=True):
+        return self.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
+    def to_string(self):
+        return "Trivial"
+mi.register_bsdf("trivial_python", lambda props: Trivial(props))
 out = {}
 for name, bsdf in (("roughconductor", {"type": "roughconductor", "alpha": 0.2}),
+                   ("trivial_python", {"type": "trivial_python"}),
                    ("fibertab", {"type": "fibertab", "filename": path, "height": 0.8,
                                  "diffuse_reflectance": 0.3, "specular_reflectance": 0.6})):
     sc = scene(bsdf)
@@ -76,8 +101,9 @@ def main() -> None:
             print(f"  {variant}: failed: {proc.stderr.strip().splitlines()[-1] if proc.stderr else proc.returncode}")
             continue
         t = json.loads(proc.stdout.strip().splitlines()[-1])
-        print(f"  {variant}: roughconductor {t['roughconductor']:.3f} s, fibertab {t['fibertab']:.3f} s: "
-              f"{t['fibertab'] / t['roughconductor']:.1f}x")
+        r = t["roughconductor"]
+        print(f"  {variant}: roughconductor {r:.3f} s, fibertab {t['fibertab']:.3f} s: {t['fibertab'] / r:.1f}x; "
+              f"a trivial Python BSDF {t['trivial_python']:.3f} s: {t['trivial_python'] / r:.1f}x")
 
 
 if __name__ == "__main__":
