@@ -262,7 +262,7 @@ def test_one_exposure_keeps_every_row_below_white(result):
             x, y = rd.panel_origin(i, j, (128, 104))
             panel = img[y:y + 104, x:x + 128]
             assert panel.max() < 255, result.rows[i].key  # no row is blown out, Banks' included
-            assert panel.max() > 150  # and each shows its highlight
+            assert panel.max() > 110  # and each shows its highlight (k_d/π diffuse: darker than before)
 
 
 def test_the_difference_rows_show_where_varying_topology_and_the_map_differ(result, scene):

@@ -351,8 +351,8 @@ def test_sweep_manifest_checksums_and_export_identity(run, two_workers, tmp_path
     for r in rows[::5]:
         p = r["parameters"]
         exported = tmp_path / "export.exr"
-        res = run("export", "-o", exported, "-n", p["exponent"], "--lobe", p["lobe"], "--theta-l", 4, "--phi-l", 4,
-                  "--theta-v", 4, "--phi-e", 6, "--heights", 3, "--quantity", r["settings"]["quantity"], "--force",
+        res = run("export", "-o", exported, "-n", p["exponent"], "--lobe", p["lobe"], "--theta-l-samples", 4, "--phi-l-samples", 4,
+                  "--theta-v-samples", 4, "--phi-e-samples", 6, "--heights", 3, "--quantity", r["settings"]["quantity"], "--force",
                   "-q")
         assert res.exit_code == 0, res.output
         assert exported.read_bytes() == (out / r["path"]).read_bytes(), r["name"]
@@ -360,7 +360,7 @@ def test_sweep_manifest_checksums_and_export_identity(run, two_workers, tmp_path
     # without SOURCE_DATE_EPOCH only generator.created differs
     monkeypatch.delenv("SOURCE_DATE_EPOCH")
     time.sleep(1.1)
-    assert run("export", "-o", exported, "-n", 5, "--theta-l", 4, "--phi-l", 4, "--theta-v", 4, "--phi-e", 6,
+    assert run("export", "-o", exported, "-n", 5, "--theta-l-samples", 4, "--phi-l-samples", 4, "--theta-v-samples", 4, "--phi-e-samples", 6,
                "--heights", 3, "--force", "-q").exit_code == 0
     (twin,) = [out / r["path"] for r in rows if r["parameters"]["exponent"] == 5 and r["parameters"]["lobe"] == "phong"
                and r["settings"]["quantity"] == "intensity"]
@@ -451,7 +451,7 @@ def test_slab_split_table_equals_the_single_machine_table(run, two_workers, tmp_
     assert "slabs" not in whole
     assert split.read_bytes() == (tmp_path / "whole" / whole["path"]).read_bytes()
     exported = tmp_path / "export.exr"
-    assert run("export", "-o", exported, "-n", 30, "--theta-l", 4, "--phi-l", 6, "--theta-v", 4, "--phi-e", 4,
+    assert run("export", "-o", exported, "-n", 30, "--theta-l-samples", 4, "--phi-l-samples", 6, "--theta-v-samples", 4, "--phi-e-samples", 4,
                "--heights", 7, "-q").exit_code == 0
     assert exported.read_bytes() == split.read_bytes()
     d = exrio.read_table(split).channels["diffuse"]

@@ -95,7 +95,7 @@ def _summary(result: Any, wall: float) -> None:
 @click.argument("plan", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="The folder of the tables and of manifest.jsonl (created if missing).")
-@click.option("-p", "--param", "items", multiple=True, metavar="NAME=V1,V2,...",
+@click.option("-p", "--param", "params", multiple=True, metavar="NAME=V1,V2,...",
               help="Add NAME's values to the product (or START:STOP:COUNT); any setting (model, resolution, "
                    "theta_l, ..., heights, height, quantity, precision, sampling, fold) or model parameter.")
 @click.option("--scheduler", metavar="tcp://HOST:PORT",
@@ -118,7 +118,7 @@ def _summary(result: Any, wall: float) -> None:
               help="Seconds to wait for the scheduler, and for its first worker.")
 @click.option("--dry-run", is_flag=True, help="List the tables and their total size; compute nothing.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
-def command(plan: Path | None, output: Path, items: tuple[str, ...], scheduler: str | None, workers: int | None,
+def command(plan: Path | None, output: Path, params: tuple[str, ...], scheduler: str | None, workers: int | None,
             device: str | None, writer: str, slab_cells: int | None, retries: int, chunk: int,
             connect_timeout: float, dry_run: bool, quiet: bool) -> None:
     """Tabulate every table of PLAN (a TOML file) and of the -p ranges into the folder OUTPUT.
@@ -142,10 +142,10 @@ def command(plan: Path | None, output: Path, items: tuple[str, ...], scheduler: 
     from fibertab_cli.main import _fail
 
     try:
-        if plan is None and not items:
+        if plan is None and not params:
             raise PlanError("give a PLAN file or at least one -p NAME=V1,V2,...")
         doc = sw.read_plan(plan) if plan is not None else {}
-        rows = sw.expand(doc, items, f"the plan '{plan}'" if plan is not None else "the -p ranges")
+        rows = sw.expand(doc, params, f"the plan '{plan}'" if plan is not None else "the -p ranges")
         jobs = sw.plan_jobs(rows)
     except FibertabError as exc:
         raise _fail(exc) from None

@@ -1,6 +1,6 @@
 """The cross-section profiles of docs/MODEL.md §4–§5, drawn from the models' own geometry.
 
-    python docs/figures/profile.py                      # writes docs/images/profile.png
+    python docs/figures/profile.py                      # writes docs/figures/profile.png
     python docs/figures/profile.py -o /tmp/profile.png
 
 Each panel is the plane across the fibres (x along B, y along N; lengths in fibre radii). The
@@ -26,7 +26,7 @@ import numpy as np
 from fibertab.models import hast2006, poulin1990
 from fibertab.models._ft import Arc, Floor, ft_visible_arc, ft_visible_floor
 
-DEFAULT_OUT = Path(__file__).resolve().parents[1] / "images" / "profile.png"
+DEFAULT_OUT = Path(__file__).resolve().parent / "profile.png"
 
 #: the example directions of every panel: azimuths around the fibre, from N towards B (§1.2)
 PHI_E = math.radians(35.0)
