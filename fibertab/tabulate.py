@@ -376,7 +376,7 @@ def _fit(f, lo: float, hi: float, tol: float, max_degree: int = 14) -> NDArray[n
 
 def _log2_1mx_over_x(x: NDArray[np.float64]) -> NDArray[np.float64]:
     """log2(1 − x)/x, −1/ln 2 at x = 0."""
-    safe = np.where(x == 0.0, 1.0, x)
+    safe = np.where(x == 0.0, 0.5, x)
     return np.where(x == 0.0, -1.0 / math.log(2.0), np.log1p(-safe) / (math.log(2.0) * safe))
 
 
