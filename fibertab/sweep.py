@@ -670,12 +670,12 @@ def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engin
     manifest row as it is appended, ``on_cells(n)`` as cells are finished.
     """
     from fibertab import exrio
-    from fibertab.tabulate import DEFAULT_CHUNK, Tabulated
+    from fibertab.tabulate import Tabulated
 
     distributed = _distributed()
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    chunk = chunk or DEFAULT_CHUNK
+    # chunk None: each kernel's own default launch size (fibertab.tabulate.tabulate)
     if writer not in ("auto", "client"):
         raise ParameterError(f"unknown writer {writer!r}; choose auto or client")
     if slab_cells is None:

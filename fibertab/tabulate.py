@@ -349,8 +349,6 @@ SHARED_NODES = SharedNodes()
 _PAIR_FLOATS = 8
 #: triples per launch of the fast kernel, at most
 _MAX_TRIPLES = 1 << 14
-import os as _os
-_LOCAL = tuple(int(v) for v in _os.environ["FT_LOCAL"].split(",")) if _os.environ.get("FT_LOCAL") else None
 
 
 def _fmt_floats(values) -> str:
@@ -475,6 +473,22 @@ def _triples(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, ...]:
             off.astype(np.int64), moff.astype(np.int64))
 
 
+def workspace_bytes(spec: TableSpec, kernel: str = "fast", chunk: int | None = None) -> int:
+    """Memory a tabulation needs beyond its output arrays (an upper bound): the direct kernel's
+    two float32 staging chunks per channel, or the fast kernel's nodes and headers of one batch
+    of triples plus its per-(H, φ) intervals and pair data."""
+    if kernel == "direct":
+        c = max(1, min(int(DEFAULT_CHUNK if chunk is None else chunk), spec.cells))
+        return 2 * 2 * len(spec.channels) * 4 * c
+    model = spec.model_obj
+    k_max = int(fast_kernel_defines(model, spec.params, spec.quantity)["FT_K_MAX"])
+    nh, ntl, ntv, npl, npe = spec.storage_shape
+    n_tri = nh * npl * npe
+    batch = min(n_tri, max(npe, (_MAX_TRIPLES // npe) * npe))
+    return (batch * (k_max * 8 + 14 * 4) + n_tri * 20 + nh * (npl + npe) * 16
+            + ntl * ntv * (_PAIR_FLOATS * 4 + 16))
+
+
 def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Progress | None,
                    mirror: bool) -> Tabulated:
     """kernels/ft_tab.h over ``spec``: the (H, φ) setup, then per batch of triples their setup
@@ -543,12 +557,15 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
         setup = cl.Kernel(prg_setup, "ft_setup_triples")
         main = cl.Kernel(prg, "ft_tabulate_fast")
         n_blocks = -(-npe // rt.vector_width)
+        # one work item per work-group on CPUs: PoCL's own choice for this 2-D range packed whole
+        # rows into few groups, leaving a core idle and (for the default table) running 10x slower
+        local = (1, 1) if rt.info.kind == "cpu" else None
         for t0 in range(0, n_tri, batch):
             count = min(batch, n_tri - t0)
             setup(rt.queue, (count,), None, b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count),
                   b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1,
                   b_hdr, b_s2, b_w, b_nn)
-            main(rt.queue, (n_blocks, count // row), _LOCAL, b_pair, b_poff, b_pmoff,
+            main(rt.queue, (n_blocks, count // row), local, b_pair, b_poff, b_pmoff,
                  np.int32(n_pair), b_toff, b_tmoff, np.int32(t0), np.int32(npe), b_hdr, b_s2,
                  b_w, b_nn, p0, p1, *outs)
             if progress is not None:

@@ -110,8 +110,13 @@ class _Terminated(BaseException):
 @click.option("--fold/--no-fold", default=False, show_default=True,
               help="Store only θ_L ≥ 0 and φ_L ≥ 0 (exact mirror symmetries; needs even resolutions).")
 @click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name.  [default: PoCL]")
-@click.option("--chunk", type=click.IntRange(1, 1 << 26), default=1 << 20, show_default=True,
-              help="Cells per kernel launch (bounds memory beyond the output).")
+@click.option("--kernel", type=click.Choice(["fast", "direct"]), default="fast", show_default=True,
+              help="fast: what depends on (H, φ) and (H, φ_L, φ_E) computed once; direct: every cell from "
+                   "scratch (slower, an independent check).")
+@click.option("--chunk", type=click.IntRange(1, 1 << 26), metavar="CELLS",
+              help="Cells per kernel launch.  [default: 16384 (H, φ_L, φ_E) triples (fast), 1048576 (direct)]")
+@click.option("--compression", type=click.Choice(["zip", "piz", "none"]), default="zip", show_default=True,
+              help="EXR compression: zip is the smallest file; none writes fastest.")
 @click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file; allow a name not ending in .exr.")
 @click.option("--force-size", is_flag=True, help="Export even if the table needs more memory than is available.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
@@ -119,8 +124,8 @@ def export(model: str, output: Path, exponent: float | None, lobe: str | None, s
            params: tuple[str, ...], resolution: int | None, theta_l: int | None, phi_l: int | None,
            theta_v: int | None, phi_e: int | None, heights: int | None, height: float | None, sampling: str,
            quantity: str,
-           precision: str, fold: bool, device: str | None, chunk: int, force: bool, force_size: bool,
-           quiet: bool) -> None:
+           precision: str, fold: bool, device: str | None, kernel: str, chunk: int | None,
+           compression: str, force: bool, force_size: bool, quiet: bool) -> None:
     """Tabulate MODEL (default hast2006) into the EXR table OUTPUT.
 
     The table samples θ_L, θ_V (equally spaced; at cell centres for --quantity brdf) and φ_L, φ_E
@@ -156,7 +161,7 @@ def export(model: str, output: Path, exponent: float | None, lobe: str | None, s
     except FibertabError as exc:
         raise _fail(exc) from None
     check_output(output, force, suffixes=(".exr",), what="a table")
-    check_size(export_memory(spec, chunk), f"this {m.name} table ({spec.cells:.3g} cells, {gib(table_bytes(spec))})",
+    check_size(export_memory(spec, kernel, chunk), f"this {m.name} table ({spec.cells:.3g} cells, {gib(table_bytes(spec))})",
                "try --fold (a quarter of θ_L, φ_L stored), --precision half (half the bytes) or a smaller "
                "--resolution / --heights", force_size)
     try:
@@ -173,8 +178,8 @@ def export(model: str, output: Path, exponent: float | None, lobe: str | None, s
     signal.signal(signal.SIGTERM, on_term)
     try:
         with _progress(spec.cells, f"{m.name} {shape} on {runtime.info.name}", quiet) as step:
-            tab = tb.tabulate(spec, runtime, chunk=chunk, progress=step)
-        path = exrio.write_table(output, tab, overwrite=force)
+            tab = tb.tabulate(spec, runtime, chunk=chunk, progress=step, kernel=kernel)
+        path = exrio.write_table(output, tab, overwrite=force, compression=compression)
     except FibertabError as exc:
         raise _fail(exc) from None
     except KeyboardInterrupt:
@@ -195,12 +200,12 @@ def table_bytes(spec: Any) -> int:
     return spec.cells * len(spec.channels) * np.dtype(spec.dtype).itemsize
 
 
-def export_memory(spec: Any, chunk: int) -> int:
-    """The peak memory an export adds: its output arrays, two sets of float32 staging buffers of one
-    chunk, and 64 MiB for the rest (the measured peak is the output plus about 116 MiB with the
-    default chunk of 2^20 cells, BENCHMARKS.md)."""
-    chunk = max(1, min(int(chunk), spec.cells))
-    return table_bytes(spec) + 2 * len(spec.channels) * 4 * chunk + (64 << 20)
+def export_memory(spec: Any, kernel: str = "fast", chunk: int | None = None) -> int:
+    """The peak memory an export adds: its output arrays, the kernel's workspace
+    (fibertab.tabulate.workspace_bytes) and 64 MiB for the rest."""
+    from fibertab.tabulate import workspace_bytes
+
+    return table_bytes(spec) + workspace_bytes(spec, kernel, chunk) + (64 << 20)
 
 
 class _progress:

@@ -112,8 +112,8 @@ def _summary(result: Any, wall: float) -> None:
 @click.option("--retries", type=click.IntRange(0, 100), default=2, show_default=True,
               help="Reruns of a task that raised an unexpected error (Dask's retries; a worker that dies is "
                    "handled by the scheduler's allowed-failures).")
-@click.option("--chunk", type=click.IntRange(1, 1 << 26), default=1 << 20, show_default=True,
-              help="Cells per kernel launch on the workers.")
+@click.option("--chunk", type=click.IntRange(1, 1 << 26), metavar="CELLS",
+              help="Cells per kernel launch on the workers.  [default: as fibertab export]")
 @click.option("--connect-timeout", type=click.FloatRange(0.1, None), default=30.0, show_default=True,
               help="Seconds to wait for the scheduler, and for its first worker.")
 @click.option("--dry-run", is_flag=True, help="List the tables and their total size; compute nothing.")
