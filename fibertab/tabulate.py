@@ -381,7 +381,9 @@ def _log2_1mx_over_x(x: NDArray[np.float64]) -> NDArray[np.float64]:
 def _pow_defines(n: float) -> dict[str, object]:
     """How the fast kernels raise to the power n (kernels/fibertab.h ft_powx)."""
     if n.is_integer() and n <= SQUARING_MAX:
-        return {"FT_N_INT": int(n), "FT_N_BITS": int(n).bit_length()}
+        # bases whose power is below 2^-100 count as 0 (no denormals in the squaring)
+        b_min = 2.0 ** (-100.0 / n) if n > 0 else 0.0
+        return {"FT_N_INT": int(n), "FT_N_BITS": int(n).bit_length(), "FT_B_MIN": f"{b_min:.9e}f"}
     defines: dict[str, object] = {}
     exp2_c = _fit(np.exp2, -0.5, 0.5, 2e-8)
     defines.update({"FT_EXP2_N": exp2_c.size, "FT_EXP2_C": _fmt_floats(exp2_c)})
@@ -473,6 +475,15 @@ def _triples(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, ...]:
             off.astype(np.int64), moff.astype(np.int64))
 
 
+def _aligned_empty(n: int, dtype, align: int = 4096) -> NDArray:
+    """An uninitialised 1-D array whose data starts on an ``align``-byte boundary, so that the
+    kernel's whole-vector stores each fill one cache line (NumPy's own start 16 bytes into a page)."""
+    itemsize = np.dtype(dtype).itemsize
+    raw = np.empty(n * itemsize + align, dtype=np.uint8)
+    start = -raw.ctypes.data % align
+    return raw[start:start + n * itemsize].view(dtype)
+
+
 def workspace_bytes(spec: TableSpec, kernel: str = "fast", chunk: int | None = None) -> int:
     """Memory a tabulation needs beyond its output arrays (an upper bound): the direct kernel's
     two float32 staging chunks per channel, or the fast kernel's nodes and headers of one batch
@@ -490,14 +501,14 @@ def workspace_bytes(spec: TableSpec, kernel: str = "fast", chunk: int | None = N
 
 
 def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Progress | None,
-                   mirror: bool) -> Tabulated:
+                   mirror: bool, extra_defines: dict[str, object] | None = None) -> Tabulated:
     """kernels/ft_tab.h over ``spec``: the (H, φ) setup, then per batch of triples their setup
     and the main pass, which writes every value (and its mirror images) in place into the
     output arrays; peak memory is the output plus one batch's nodes."""
     import pyopencl as cl
 
     model = spec.model_obj
-    defines = fast_kernel_defines(model, spec.params, spec.quantity, spec.precision)
+    defines = {**fast_kernel_defines(model, spec.params, spec.quantity, spec.precision), **(extra_defines or {})}
     prg_setup = rt.program(model.name, defines, width=1)
     prg = rt.program(model.name, defines)
     n, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
@@ -511,7 +522,7 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
     n_seg = {"hast2006": 2, "poulin1990": 2}.get(model.name, 0)
     hdr_floats = 6 + 2 * {"hast2006": 2, "poulin1990": 1}.get(model.name, 0)
 
-    out = {c: np.empty(spec.cells, dtype=spec.dtype) for c in spec.channels}
+    out = {c: _aligned_empty(spec.cells, spec.dtype) for c in spec.channels}
     mf = cl.mem_flags
     f32 = np.float32
     bufs: list = []
@@ -554,15 +565,20 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
         b_s2 = scratch(batch * k_max * 4)
         b_w = scratch(batch * k_max * 4)
         b_nn = scratch(batch * 4)
+        # the node slots past each triple's list (kernels/ft_tab.h ft_setup_triples), once
+        cl.enqueue_fill_buffer(rt.queue, b_s2, np.float32(2.0), 0, batch * k_max * 4)
+        cl.enqueue_fill_buffer(rt.queue, b_w, np.float32(0.0), 0, batch * k_max * 4)
+        cl.enqueue_fill_buffer(rt.queue, b_nn, np.int32(0), 0, batch * 4)
         setup = cl.Kernel(prg_setup, "ft_setup_triples")
         main = cl.Kernel(prg, "ft_tabulate_fast")
         n_blocks = -(-npe // rt.vector_width)
-        # one work item per work-group on CPUs: PoCL's own choice for this 2-D range packed whole
-        # rows into few groups, leaving a core idle and (for the default table) running 10x slower
+        # one work item per work-group on CPUs: PoCL's own choices packed whole rows into few
+        # groups (a core idle, the default table 10x slower) and gave each setup group of many
+        # items private node lists of their own (2.5x slower)
         local = (1, 1) if rt.info.kind == "cpu" else None
         for t0 in range(0, n_tri, batch):
             count = min(batch, n_tri - t0)
-            setup(rt.queue, (count,), None, b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count),
+            setup(rt.queue, (count,), None if local is None else (1,), b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count),
                   b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1,
                   b_hdr, b_s2, b_w, b_nn)
             main(rt.queue, (n_blocks, count // row), local, b_pair, b_poff, b_pmoff,

@@ -106,7 +106,7 @@ __constant float ft_breaks[FT_N_BREAKS] = FT_BREAKS;
 #if defined(FT_LOG1P_N) || !defined(FT_N_INT)
 __constant float ft_exp2_c[FT_EXP2_N] = FT_EXP2_C;
 
-/* 2^y for y ≤ 0; 0 below −125 (operators only: see FT_INLINE) */
+/* 2^y for y ≤ 0; 0 below −100 (operators only: see FT_INLINE) */
 FT_INLINE ft_f ft_exp2_neg(ft_f y)
 {
     ft_f yc = ft_vmax(y, -126.0f);
@@ -116,7 +116,7 @@ FT_INLINE ft_f ft_exp2_neg(ft_f y)
     for (int i = FT_EXP2_N - 2; i >= 0; --i)
         r = ft_fma(r, f, ft_exp2_c[i]);
     ft_i e = (ft_cvt_i(k) + 127) << 23;
-    return y < -125.0f ? (ft_f)0.0f : r * ft_as_f(e);
+    return y < -100.0f ? (ft_f)0.0f : r * ft_as_f(e); /* no denormals (see FT_B_MIN) */
 }
 #endif
 
@@ -133,7 +133,11 @@ FT_INLINE ft_f ft_powx(ft_f x)
 #elif defined(FT_N_INT)
 FT_INLINE ft_f ft_powx(ft_f x)
 {
-    ft_f p = (ft_f)1.0f, q = ft_vmax(1.0f - x, 0.0f);
+    /* bases below FT_B_MIN = 2^(−100/n) count as 0: their powers (< 1e−30) would otherwise
+     * end in denormals, which cost x86 cores a hundred cycles or more each */
+    ft_f q = 1.0f - x;
+    ft_f p = (ft_f)1.0f;
+    q = q > FT_B_MIN ? q : (ft_f)0.0f;
     /* a constant trip count, so that the loop unrolls and the bit tests fold away */
 #pragma unroll
     for (int i = 0; i < FT_N_BITS; ++i) {

@@ -90,11 +90,10 @@ __kernel void ft_setup_arcs(__global const float *phis, const int n_phi,
 __constant float ft_q_x[FT_Q_M] = FT_Q_X;
 __constant float ft_q_w[FT_Q_M] = FT_Q_WT;
 
-/* Append the nodes of one side of the peak, u ∈ [u0, u1] from it, in graded pieces; node k of
- * the triple goes to s2[k·stride], w[k·stride]. */
+/* Append the nodes of one side of the peak, u ∈ [u0, u1] from it, in graded pieces, to the
+ * private lists s2, wt (k of them so far). */
 FT_INLINE int ft_side_nodes(float u0, float u1, float sign, float ce_c, float ce_s, float cl_c,
-                         float cl_s, float inv_den, int k, __global float *s2, __global float *wt,
-                         int stride)
+                         float cl_s, float inv_den, int k, float *s2, float *wt)
 {
     float lo = 0.0f, hi = FT_Q_W0;
     while (lo < u1 && k + FT_Q_M <= FT_K_MAX) {
@@ -108,8 +107,8 @@ FT_INLINE int ft_side_nodes(float u0, float u1, float sign, float ce_c, float ce
 #if FT_SPEC_COS
                 w *= cl_c * cu - sign * cl_s * su;
 #endif
-                s2[k * stride] = su * su;
-                wt[k * stride] = w;
+                s2[k] = su * su;
+                wt[k] = w;
                 ++k;
             }
         }
@@ -151,7 +150,10 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
     int k = 0;
     /* the nodes of a (H, φ_L) row lie as [node][φ_E], so that lanes over φ_E load vectors */
     long node0 = ((long)(t / n_pe) * FT_K_MAX) * n_pe + t % n_pe;
-    __global float *s2 = node_s2 + node0, *wt = node_w + node0;
+#if FT_SHARED
+    float s2[FT_K_MAX], wt[FT_K_MAX]; /* built and sorted here, then written once */
+    const int old_k = n_nodes[t];     /* the nodes the slot's previous triple wrote */
+#endif
     for (int j = 0; j < FT_N_ARCS; ++j) {
         float a = fmax(sl[j].x, se[j].x), b = fmax(fmin(sl[j].y, se[j].y), a);
         h[FT_H_SEG + 2 * j] = a;
@@ -164,8 +166,8 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
             /* right of the peak: u ∈ [max(a, φ*) − φ*, b − φ*]; left: [φ* − min(b, φ*), φ* − a] */
             float r0 = fmax(a, peak) - peak, r1 = fmax(b - peak, r0);
             float l0 = peak - fmin(b, peak), l1 = fmax(peak - a, l0);
-            k = ft_side_nodes(r0, r1, 1.0f, d_c, d_s, d_c, -d_s, inv_den, k, s2, wt, n_pe);
-            k = ft_side_nodes(l0, l1, -1.0f, d_c, d_s, d_c, -d_s, inv_den, k, s2, wt, n_pe);
+            k = ft_side_nodes(r0, r1, 1.0f, d_c, d_s, d_c, -d_s, inv_den, k, s2, wt);
+            k = ft_side_nodes(l0, l1, -1.0f, d_c, d_s, d_c, -d_s, inv_den, k, s2, wt);
         }
 #endif
     }
@@ -184,8 +186,8 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
 #if FT_SPEC_COS
         w *= cos_l;
 #endif
-        s2[k * n_pe] = sp * sp;
-        wt[k * n_pe] = w;
+        s2[k] = sp * sp;
+        wt[k] = w;
         ++k;
     }
 #endif
@@ -199,20 +201,28 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
     n_nodes[t] = k;
 #if FT_SHARED
     /* Sort the nodes by sin²(φ − φ*): the lobe's support is sin² < (1 − x0)/A2, so a cell's
-     * sum can stop at the first node past it (insertion sort: the list is ≤ 5 sorted runs). */
+     * sum can stop at the first node past it (insertion sort: the list is ≤ 5 sorted runs).
+     * Slots past the list hold s = 2 (past every support, sin² ≤ 1) and w = 0, for the lanes
+     * of a vector that run past this triple's nodes: the host fills them once, and each triple
+     * clears what the previous one in its slot wrote beyond its own list. */
     for (int i = 1; i < k; ++i) {
-        float si = s2[i * n_pe], wi = wt[i * n_pe];
+        float si = s2[i], wi = wt[i];
         int j = i - 1;
-        for (; j >= 0 && s2[j * n_pe] > si; --j) {
-            s2[(j + 1) * n_pe] = s2[j * n_pe];
-            wt[(j + 1) * n_pe] = wt[j * n_pe];
+        for (; j >= 0 && s2[j] > si; --j) {
+            s2[j + 1] = s2[j];
+            wt[j + 1] = wt[j];
         }
-        s2[(j + 1) * n_pe] = si;
-        wt[(j + 1) * n_pe] = wi;
+        s2[j + 1] = si;
+        wt[j + 1] = wi;
     }
-    for (; k < FT_K_MAX; ++k) { /* lanes of a vector may run past this triple's nodes */
-        s2[k * n_pe] = 2.0f;        /* past every support (sin² ≤ 1) */
-        wt[k * n_pe] = 0.0f;
+    for (int i = 0; i < k; ++i) {
+        node_s2[node0 + (long)i * n_pe] = s2[i];
+        node_w[node0 + (long)i * n_pe] = wt[i];
+    }
+    /* what the row's previous triple in this slot left past k (the slots start filled) */
+    for (int i = k; i < old_k; ++i) {
+        node_s2[node0 + (long)i * n_pe] = 2.0f;
+        node_w[node0 + (long)i * n_pe] = 0.0f;
     }
 #endif
 }
@@ -334,8 +344,12 @@ __kernel void ft_tabulate_fast(__global const float *pair_f, __global const long
         /* the nodes are sorted by s = sin²(φ − φ*): stop at the first past every lane's
          * support s < (1 − x0)/A2 (for x0 ≥ 1, at once) */
         const float support = (1.0f - x0) / a2;
-        for (int k = 0; k < n_k && s_min[k] < support; ++k)
+        int k = 0;
+        for (; k < n_k && s_min[k] < support; ++k)
             i_s = ft_fma(ft_powx(ft_fma(a2, ft_loadg(s2 + k * n_pe), x0)), ft_loadg(wt + k * n_pe), i_s);
+#ifdef FT_COUNT_NODES /* bench/bench_speed.py: the nodes each cell evaluated, instead of I_s */
+        i_s = (ft_f)(float)k;
+#endif
 #if FT_SPEC_COS
         i_s *= rho_l;
 #endif
@@ -364,7 +378,9 @@ __kernel void ft_tabulate_fast(__global const float *pair_f, __global const long
 #endif
         /* the stored quantity (ft_entry.h's ft_quantity, with 1/cos φ_L from the triple) */
         i_d = ft_vmin(ft_vmax(i_d, 0.0f), 1.0f);
+#ifndef FT_COUNT_NODES
         i_s = ft_vmin(ft_vmax(i_s, 0.0f), 1.0f);
+#endif
 #if FT_BRDF
         ft_f inv = inv_cl_v / rho_l;
         i_d *= inv;

@@ -252,4 +252,5 @@ def test_pow_polynomials_are_accurate():
             p = np.polynomial.Polynomial(coeffs(d["FT_LOG2_C"]))
             u = np.linspace(math.sqrt(0.5) - 1, math.sqrt(2) - 1, 1001)
             assert np.max(np.abs(u * p(u) - np.log2(1 + u))) < 1e-7
-    assert _pow_defines(20.0) == {"FT_N_INT": 20, "FT_N_BITS": 5}
+    d = _pow_defines(20.0)
+    assert (d["FT_N_INT"], d["FT_N_BITS"]) == (20, 5) and float(d["FT_B_MIN"].rstrip("f")) ** 20 == pytest.approx(2.0 ** -100)
