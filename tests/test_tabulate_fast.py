@@ -254,3 +254,16 @@ def test_pow_polynomials_are_accurate():
             assert np.max(np.abs(u * p(u) - np.log2(1 + u))) < 1e-7
     d = _pow_defines(20.0)
     assert (d["FT_N_INT"], d["FT_N_BITS"]) == (20, 5) and float(d["FT_B_MIN"].rstrip("f")) ** 20 == pytest.approx(2.0 ** -100)
+
+
+def test_batches_do_not_change_the_table(runtime):
+    """One (H, φ_L) row of triples per launch, against the whole table in one launch: the node
+    slots that a batch's triples reuse must not keep what the previous batch left there."""
+    for params in ({}, {"exponent": 1e4}, {"lobe": "blinn"}):
+        spec = small("hast2006", params, phi_e=16)
+        whole = tabulate(spec, runtime)
+        done = []
+        rows = tabulate(spec, runtime, chunk=1, progress=done.append)
+        for c in whole.channels:
+            np.testing.assert_array_equal(rows.channels[c], whole.channels[c])
+        assert sum(done) == spec.cells and len(done) == spec.storage_shape[0] * spec.storage_shape[3] // 2
