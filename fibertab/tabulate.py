@@ -282,7 +282,7 @@ def _tabulate_direct(spec: TableSpec, rt: Runtime, chunk: int, progress: Progres
                      mirror: bool) -> Tabulated:
     """The direct kernel over chunks of cells, mirrored on the host (peak memory: the output
     plus two chunks)."""
-    out = {c: np.empty(spec.cells, dtype=spec.dtype) for c in spec.channels}
+    out = {c: output_array(spec.cells, spec.dtype) for c in spec.channels}
     if mirror and can_mirror(spec):
         quarter = quarter_spec(spec)
         nh, ntl, ntv, npl, npe = spec.storage_shape
@@ -475,13 +475,25 @@ def _triples(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, ...]:
             off.astype(np.int64), moff.astype(np.int64))
 
 
-def _aligned_empty(n: int, dtype, align: int = 4096) -> NDArray:
-    """An uninitialised 1-D array whose data starts on an ``align``-byte boundary, so that the
-    kernel's whole-vector stores each fill one cache line (NumPy's own start 16 bytes into a page)."""
-    itemsize = np.dtype(dtype).itemsize
-    raw = np.empty(n * itemsize + align, dtype=np.uint8)
-    start = -raw.ctypes.data % align
-    return raw[start:start + n * itemsize].view(dtype)
+def output_array(n: int, dtype) -> NDArray:
+    """A 1-D output array of ``n`` items, page-aligned (each whole-vector store of the kernels
+    fills one cache line; NumPy's own arrays start 16 bytes into a page) and, on Linux, with its
+    pages mapped up front (MAP_POPULATE): one system call instead of a page fault per 4 KiB,
+    which on the machines measured here cost more than the whole tabulation (0.85 s for the
+    default table's 272 MiB through np.empty, 0.1 s populated; BENCHMARKS.md)."""
+    import mmap
+
+    nbytes = max(1, n * np.dtype(dtype).itemsize)
+    populate = getattr(mmap, "MAP_POPULATE", 0)
+    if hasattr(mmap, "MAP_ANONYMOUS"):
+        try:
+            buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | populate)
+            return np.frombuffer(buf, dtype=dtype, count=n)
+        except (OSError, ValueError):
+            pass
+    raw = np.empty(nbytes + 4096, dtype=np.uint8)
+    start = -raw.ctypes.data % 4096
+    return raw[start:start + nbytes].view(dtype)[:n]
 
 
 def workspace_bytes(spec: TableSpec, kernel: str = "fast", chunk: int | None = None) -> int:
@@ -522,7 +534,7 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
     n_seg = {"hast2006": 2, "poulin1990": 2}.get(model.name, 0)
     hdr_floats = 6 + 2 * {"hast2006": 2, "poulin1990": 1}.get(model.name, 0)
 
-    out = {c: _aligned_empty(spec.cells, spec.dtype) for c in spec.channels}
+    out = {c: output_array(spec.cells, spec.dtype) for c in spec.channels}
     mf = cl.mem_flags
     f32 = np.float32
     bufs: list = []
@@ -578,7 +590,8 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
         local = (1, 1) if rt.info.kind == "cpu" else None
         for t0 in range(0, n_tri, batch):
             count = min(batch, n_tri - t0)
-            setup(rt.queue, (count,), None if local is None else (1,), b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count),
+            setup(rt.queue, (count // row,), None if local is None else (1,), b_th, b_tpl, b_tpe,
+                  np.int32(t0), np.int32(count // row),
                   b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1,
                   b_hdr, b_s2, b_w, b_nn)
             main(rt.queue, (n_blocks, count // row), local, b_pair, b_poff, b_pmoff,

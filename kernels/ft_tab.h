@@ -119,20 +119,17 @@ FT_INLINE int ft_side_nodes(float u0, float u1, float sign, float ce_c, float ce
 }
 #endif
 
-/* Per (H, φ_L, φ_E): the header of FT_HDR floats and, with FT_SHARED, the nodes. Triple t is
- * (i_h, i_pl, i_pe) = (tri_h[t], tri_pl[t], tri_pe[t]); the (H, φ) setup has φ_L at row i_pl
- * and φ_E at row n_pl + i_pe of each H. */
-__kernel void ft_setup_triples(__global const int *tri_h, __global const int *tri_pl,
-                               __global const int *tri_pe, const int t0, const int n_tri,
-                               __global const float *ph_l, __global const float *ph_e,
-                               __global const float *hs, const int n_pl, const int n_pe,
-                               __global const float2 *seg, const float p0, const float p1,
-                               __global float *hdr, __global float *node_s2,
-                               __global float *node_w, __global int *n_nodes)
+/* Per (H, φ_L, φ_E): the header of FT_HDR floats and, with FT_SHARED, the nodes, of the
+ * batch's triple t, the table's tg: (i_h, i_pl, i_pe) = (tri_h, tri_pl, tri_pe)[tg]; the (H, φ)
+ * setup has φ_L at row i_pl and φ_E at row n_pl + i_pe of each H. */
+FT_INLINE void ft_setup_triple(int t, int tg, __global const int *tri_h,
+                                __global const int *tri_pl, __global const int *tri_pe,
+                                __global const float *ph_l, __global const float *ph_e,
+                                __global const float *hs, const int n_pl, const int n_pe,
+                                __global const float2 *seg, const float p0, const float p1,
+                                __global float *hdr, __global float *node_s2,
+                                __global float *node_w, __global int *n_nodes)
 {
-    int t = get_global_id(0), tg = t0 + t; /* in this batch, in the whole table */
-    if (t >= n_tri)
-        return;
     int i_h = tri_h[tg], n_phi = n_pl + n_pe;
     float phi_l = ph_l[tri_pl[tg]], phi_e = ph_e[tri_pe[tg]], H = hs[i_h];
     __global const float2 *sl = seg + (i_h * n_phi + tri_pl[tg]) * FT_N_SEG;
@@ -225,6 +222,26 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
         node_w[node0 + (long)i * n_pe] = 0.0f;
     }
 #endif
+}
+/* One (H, φ_L) row of this batch per work item (row r: triples r·n_pe + i, i < n_pe, of the
+ * batch, t0 + r·n_pe + i of the table), its φ_E one after another: the row's node slots,
+ * [node][φ_E], then fill line by line. */
+__kernel void ft_setup_triples(__global const int *tri_h, __global const int *tri_pl,
+                               __global const int *tri_pe, const int t0, const int n_rows,
+                               __global const float *ph_l, __global const float *ph_e,
+                               __global const float *hs, const int n_pl, const int n_pe,
+                               __global const float2 *seg, const float p0, const float p1,
+                               __global float *hdr, __global float *node_s2,
+                               __global float *node_w, __global int *n_nodes)
+{
+    const int r = get_global_id(0);
+    if (r >= n_rows)
+        return;
+    for (int i = 0; i < n_pe; ++i) {
+        const int t = r * n_pe + i;
+        ft_setup_triple(t, t0 + t, tri_h, tri_pl, tri_pe, ph_l, ph_e, hs, n_pl, n_pe, seg, p0, p1,
+                        hdr, node_s2, node_w, n_nodes);
+    }
 }
 #endif /* FT_W == 1 */
 
