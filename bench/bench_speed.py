@@ -223,6 +223,13 @@ def main() -> None:
               f"| {r(t_plain) / 1e6:.2f} | {ref:.0f} | {t_direct / t_fast:.1f}x | {t_plain / t_fast:.1f}x "
               f"| {r(t_fast) / ref:.0f}x |")
         work.append((label, spec, t_fast, t_direct))
+    spec0 = grids[0][1]
+    t_map = best_of(rep, lambda: [tb.output_array(spec0.cells, np.float32) for _ in spec0.channels])
+    outs = [tb.output_array(spec0.cells, np.float32) for _ in spec0.channels]
+    t_fill = best_of(rep, lambda: [o.fill(0.5) for o in outs])
+    print()
+    print(f"output floor of the default table ({spec0.cells * 8 / 2**20:.0f} MiB): mapping it (MAP_POPULATE) "
+          f"{t_map:.3f} s, writing it once (NumPy fill, one core) {t_fill:.3f} s")
     print()
     print("Per computed cell (a quarter of the table's cells; the mirrors fill the rest), counted from the "
           "kernel source; arithmetic flops only against the measured FMA peak:")

@@ -18,21 +18,20 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 
 SECTIONS = [
-    ("Tabulation against the NumPy reference and the machine's peak",
+    ("Tabulation: the fast kernel, the direct kernel and the NumPy reference",
      ["bench_speed.py"],
-     """Cells per second of the OpenCL export and of the float64 NumPy reference on the same
-table's cells, their ratio, the floating-point work per cell and the achieved fraction of the
-single-precision peak, at several table sizes and exponents (`bench/bench_speed.py` explains
-every column: the flops are counted from the kernel source, the built-ins weighted by their
-measured cost in FMAs; "arith" counts plain arithmetic only). The export computes the quarter
-θ_L > 0, φ_L > 0 and mirrors the rest (MODEL.md §8.1): cells/s count table cells, GFLOP/s only
-the work done. Time grows linearly with the number of cells (compare the sizes at n = 20; the
-smallest table is too short to time well); the exponent changes the quadrature rule (8 nodes per
-side below n = 10, 16 below 50, 18 above). Read the fraction of peak with care: the built-ins
-are counted at their measured cost, so it says how busy the FMA units are with the work the
-kernel needs; plain arithmetic alone (the figure in parentheses) is a few per cent of the peak,
-because most of the time goes into log1p, exp, asin and acos, which the kernel already keeps
-to the minimum (one log1p and one exp per quadrature node, polynomial sin/cos there)."""),
+     """One run, the same machine, the same cells: the default export and 32⁴ × 9 at n = 32, through
+`tabulate()` as an export calls it (a fresh, populated output included). "direct" is the per-cell
+kernel (`--kernel direct`); "0.1.0 build" is the same kernel built as fibertab 0.1.0 built it,
+before the helpers were forced inline (PoCL as pip ships it calls every helper and built-in that
+is not). Per computed cell (a quarter of the table; the mirrors fill the rest): transcendental
+calls and arithmetic flops counted from the kernel source (`bench/bench_speed.py` lists them; a
+built-in is a call, never flops), the fast kernel's node evaluations counted by the kernel
+itself, and the arithmetic flops alone against the measured FMA peak. What bounds the fast
+kernel here is memory, not arithmetic: the default table's 272 MiB take about 0.08 s to map
+and about 0.04 s to write (the line "output floor" below), of its whole time. Then a real
+exponent against the integer one, and a whole export: tabulation against the EXR write, which
+ZIP compression dominates."""),
     ("The same cells, whole table, both engines",
      ["bench_export.py"],
      "Both engines tabulate every cell of one small table; the ratio and their largest difference."),
