@@ -438,15 +438,33 @@ def _symmetry(spec: TableSpec, mirror: bool) -> _Symmetry:
     return _Symmetry(b=mirrorable("phi_l", "phi_e"), t=mirrorable("theta_l", "theta_v"))
 
 
-def _pairs(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, NDArray, NDArray]:
-    """The (θ_L, θ_V) pairs the fast kernel computes: their floats (float64 from the float32
-    samples the kernels see, rounded once) and their cell offsets and mirrored offsets."""
+@dataclass
+class _Pairs:
+    """The (θ_L, θ_V) pairs the fast kernel computes (kernels/ft_tab.h ft_tabulate_fast)."""
+
+    floats: NDArray  # _PAIR_FLOATS per pair, float32
+    off: NDArray  # cell offset of the pair's row block
+    moff: NDArray  # the T → −T image's, or −1
+    rho2: NDArray  # ρ_L of the swapped pair (θ_V, θ_L)
+    off2: NDArray  # its offset, or −1 where the pair stands for no swap
+    moff2: NDArray  # its T → −T image's, or −1
+    cells: int  # (θ_L, θ_V) cells the pairs fill, images included
+
+
+def _pairs(spec: TableSpec, sym: _Symmetry, swap: bool) -> _Pairs:
+    """The pairs: their floats (float64 from the float32 samples the kernels see, rounded once)
+    and where their values go. With ``sym.t`` only θ_L > 0 is computed (T → −T gives the rest);
+    with ``swap`` too (the shared-node sum is symmetric in θ_L ↔ θ_V, and both θ axes are the
+    same), only |θ_V| ≤ θ_L, each pair also standing for (θ_V, θ_L)."""
     model = spec.model_obj
     nh, ntl, ntv, npl, npe = spec.storage_shape
     tl_all = spec.axis("theta_l").samples.astype(np.float32).astype(np.float64)
     tv_all = spec.axis("theta_v").samples.astype(np.float32).astype(np.float64)
     i_tl = np.arange(ntl // 2, ntl) if sym.t else np.arange(ntl)
     I_TL, I_TV = (g.ravel() for g in np.meshgrid(i_tl, np.arange(ntv), indexing="ij"))
+    if swap:  # |θ_V| ≤ θ_L: index ntl − 1 − a ≤ b ≤ a (symmetric axes)
+        keep = (I_TV >= ntl - 1 - I_TL) & (I_TV <= I_TL)
+        I_TL, I_TV = I_TL[keep], I_TV[keep]
     tl, tv = tl_all[I_TL], tv_all[I_TV]
     f = np.empty((tl.size, _PAIR_FLOATS))
     f[:, 0], f[:, 1] = tl, tv
@@ -459,7 +477,19 @@ def _pairs(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, NDArray, NDArray]:
     row = npl * npe
     off = (I_TL * ntv + I_TV) * row
     moff = ((ntl - 1 - I_TL) * ntv + (ntv - 1 - I_TV)) * row if sym.t else np.full(off.size, -1)
-    return f.astype(np.float32).ravel(), off.astype(np.int64), moff.astype(np.int64)
+    none = np.full(off.size, -1)
+    off2, moff2, rho2 = none, none, np.zeros(off.size)
+    if swap:
+        # (θ_V, θ_L) is a cell of its own unless it is the pair itself (θ_V = θ_L) or its
+        # T → −T image (θ_V = −θ_L)
+        own = (I_TV != I_TL) & (I_TV != ntl - 1 - I_TL)
+        off2 = np.where(own, (I_TV * ntv + I_TL) * row, -1)
+        moff2 = np.where(own, ((ntl - 1 - I_TV) * ntv + (ntv - 1 - I_TL)) * row, -1)
+        rho2 = np.cos(tv)
+    per = 1 + (moff >= 0) + (off2 >= 0) + (moff2 >= 0)
+    return _Pairs(f.astype(np.float32).ravel(), off.astype(np.int64), moff.astype(np.int64),
+                  rho2.astype(np.float32), off2.astype(np.int64), moff2.astype(np.int64),
+                  int(per.sum()))
 
 
 def _triples(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, ...]:
@@ -526,10 +556,14 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
     n, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
     nh, ntl, ntv, npl, npe = spec.storage_shape
     sym = _symmetry(spec, mirror)
-    pair_f, pair_off, pair_moff = _pairs(spec, sym)
+    # the θ_L ↔ θ_V swap of the shared-node sum, where both θ axes are the same
+    swap = (sym.t and bool(defines["FT_SHARED"])
+            and np.array_equal(spec.axis("theta_l").samples, spec.axis("theta_v").samples))
+    pairs = _pairs(spec, sym, swap)
     tri_h, tri_pl, tri_pe, tri_off, tri_moff = _triples(spec, sym)
-    n_pair, n_tri = pair_off.size, tri_off.size
-    per_value = (2 if sym.b else 1) * (2 if sym.t else 1)  # cells each computed value fills
+    n_pair, n_tri = pairs.off.size, tri_off.size
+    # (θ_L, θ_V) cells per pair on average, times the B → −B image: cells each triple fills
+    cells_per_triple = pairs.cells * (2 if sym.b else 1)
     k_max = int(defines["FT_K_MAX"])
     n_seg = {"hast2006": 2, "poulin1990": 2}.get(model.name, 0)
     hdr_floats = 6 + 2 * {"hast2006": 2, "poulin1990": 1}.get(model.name, 0)
@@ -556,7 +590,8 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
     outs = [cl.Buffer(rt.ctx, mf.WRITE_ONLY | mf.USE_HOST_PTR, hostbuf=out[c]) for c in spec.channels]
     try:
         b_phl, b_phe, b_hs = buf(ph_l), buf(ph_e), buf(hs)
-        b_pair, b_poff, b_pmoff = buf(pair_f), buf(pair_off), buf(pair_moff)
+        b_pair, b_poff, b_pmoff = buf(pairs.floats), buf(pairs.off), buf(pairs.moff)
+        b_rho2, b_poff2, b_pmoff2 = buf(pairs.rho2), buf(pairs.off2), buf(pairs.moff2)
         b_th, b_tpl, b_tpe = buf(tri_h), buf(tri_pl), buf(tri_pe)
         b_toff, b_tmoff = buf(tri_off), buf(tri_moff)
         # per (H, φ): the visible interval of every arc and floor, φ_L rows then φ_E rows
@@ -569,7 +604,7 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
         # whole (H, φ_L) rows of triples per launch: about `chunk` cells, at most
         # _MAX_TRIPLES triples (which bounds the nodes' memory)
         row = npe
-        cells_per_row = max(1, n_pair * per_value * row)
+        cells_per_row = max(1, cells_per_triple * row)
         rows = _MAX_TRIPLES // row if chunk is None else chunk // cells_per_row
         rows = int(max(1, min(rows, n_tri // row)))
         batch = rows * row
@@ -594,12 +629,12 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
                   np.int32(t0), np.int32(count // row),
                   b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1,
                   b_hdr, b_s2, b_w, b_nn)
-            main(rt.queue, (n_blocks, count // row), local, b_pair, b_poff, b_pmoff,
-                 np.int32(n_pair), b_toff, b_tmoff, np.int32(t0), np.int32(npe), b_hdr, b_s2,
+            main(rt.queue, (n_blocks, count // row), local, b_pair, b_poff, b_pmoff, b_rho2,
+                 b_poff2, b_pmoff2, np.int32(n_pair), b_toff, b_tmoff, np.int32(t0), np.int32(npe), b_hdr, b_s2,
                  b_w, b_nn, p0, p1, *outs)
             if progress is not None:
                 rt.queue.finish()
-                progress(count * n_pair * per_value)
+                progress(count * cells_per_triple)
         for b, c in zip(outs, spec.channels):  # the host's view of what the kernel wrote
             mapped, _ = cl.enqueue_map_buffer(rt.queue, b, cl.map_flags.READ, 0, out[c].shape,
                                               out[c].dtype, is_blocking=True)

@@ -294,15 +294,43 @@ FT_INLINE void ft_put_row(ft_f v, int lanes, long base, long mbase, __global ft_
     }
 }
 
+/* The stored quantity (ft_entry.h's ft_quantity, with 1/cos φ_L from the triple) of one cell
+ * vector, at cell to + po and its mirror images (tm: B → −B, pm: T → −T; −1 where none). */
+FT_INLINE void ft_put_cell(ft_f i_d, ft_f i_s, float rho_l, ft_f inv_cl, int lanes, long to,
+                           long tm, long po, long pm, __global ft_out_t *out_d,
+                           __global ft_out_t *out_s)
+{
+    i_d = ft_vmin(ft_vmax(i_d, 0.0f), 1.0f);
+#ifndef FT_COUNT_NODES
+    i_s = ft_vmin(ft_vmax(i_s, 0.0f), 1.0f);
+#endif
+#if FT_BRDF
+    ft_f inv = inv_cl / rho_l;
+    i_d *= inv;
+    i_s *= inv;
+#endif
+    ft_put_row(i_d, lanes, to + po, tm >= 0 ? tm + po : -1, out_d);
+    ft_put_row(i_s, lanes, to + po, tm >= 0 ? tm + po : -1, out_s);
+    if (pm >= 0) {
+        ft_put_row(i_d, lanes, to + pm, tm >= 0 ? tm + pm : -1, out_d);
+        ft_put_row(i_s, lanes, to + pm, tm >= 0 ? tm + pm : -1, out_s);
+    }
+}
+
 /* FT_W consecutive φ_E (the lanes; dimension 0: block of the row) of one (H, φ_L) row of
  * triples (dimension 1: row r of this batch, triples t = r·n_pe + i_pe, whose setup is row t of
  * hdr and n_nodes, and t0 + t of the table), over all n_pair (θ_L, θ_V) pairs. Pair data
  * (host, float64 rounded to float), 8 floats each: θ_L, θ_V, sin and cos of both,
  * x0 = 2 sin²((θ_L + θ_V)/2) = 1 − cos(θ_L + θ_V), A2 = 2 cos θ_L cos θ_V. A value goes to
  * cell tri_off + pair_off and, where the mirrors exist (offset ≥ 0), to tri_moff (B → −B)
- * and pair_moff (T → −T) combined with either: whole vectors, in storage order. */
+ * and pair_moff (T → −T) combined with either: whole vectors, in storage order. With the
+ * shared nodes, whose sum depends on (θ_L, θ_V) only through x0 and A2, both symmetric in
+ * θ_L ↔ θ_V, a pair may also stand for its swap (θ_V, θ_L) where the θ axes are the same:
+ * pair_off2 ≥ 0 (and pair_moff2) place it, with ρ_L = pair_rho2 for its own factors. */
 __kernel void ft_tabulate_fast(__global const float *pair_f, __global const long *pair_off,
-                               __global const long *pair_moff, const int n_pair,
+                               __global const long *pair_moff, __global const float *pair_rho2,
+                               __global const long *pair_off2, __global const long *pair_moff2,
+                               const int n_pair,
                                __global const long *tri_off, __global const long *tri_moff,
                                const int t0, const int n_pe, __global const float *hdr,
                                __global const float *node_s2, __global const float *node_w,
@@ -367,6 +395,20 @@ __kernel void ft_tabulate_fast(__global const float *pair_f, __global const long
 #ifdef FT_COUNT_NODES /* bench/bench_speed.py: the nodes each cell evaluated, instead of I_s */
         i_s = (ft_f)(float)k;
 #endif
+        const long q2 = pair_off2[q];
+        if (q2 >= 0) { /* the swapped pair (θ_V, θ_L): the same sum, its own ρ_L */
+            const float rho2 = pair_rho2[q];
+#if FT_SPEC_COS
+            const ft_f i_s2 = i_s * rho2;
+#else
+            const ft_f i_s2 = i_s;
+#endif
+#if FT_BRDF
+            ft_put_cell(rho2 * jn_v, i_s2, rho2, inv_cl_v, lanes, to, tm, q2, pair_moff2[q], out_d, out_s);
+#else
+            ft_put_cell(rho2 * jn_v, i_s2, rho2, 0.0f, lanes, to, tm, q2, pair_moff2[q], out_d, out_s);
+#endif
+        }
 #if FT_SPEC_COS
         i_s *= rho_l;
 #endif
@@ -393,23 +435,11 @@ __kernel void ft_tabulate_fast(__global const float *pair_f, __global const long
         i_s += s0;
 #endif
 #endif
-        /* the stored quantity (ft_entry.h's ft_quantity, with 1/cos φ_L from the triple) */
-        i_d = ft_vmin(ft_vmax(i_d, 0.0f), 1.0f);
-#ifndef FT_COUNT_NODES
-        i_s = ft_vmin(ft_vmax(i_s, 0.0f), 1.0f);
-#endif
 #if FT_BRDF
-        ft_f inv = inv_cl_v / rho_l;
-        i_d *= inv;
-        i_s *= inv;
+        ft_put_cell(i_d, i_s, rho_l, inv_cl_v, lanes, to, tm, pair_off[q], pair_moff[q], out_d, out_s);
+#else
+        ft_put_cell(i_d, i_s, rho_l, 0.0f, lanes, to, tm, pair_off[q], pair_moff[q], out_d, out_s);
 #endif
-        const long po = pair_off[q], pm = pair_moff[q];
-        ft_put_row(i_d, lanes, to + po, tm >= 0 ? tm + po : -1, out_d);
-        ft_put_row(i_s, lanes, to + po, tm >= 0 ? tm + po : -1, out_s);
-        if (pm >= 0) {
-            ft_put_row(i_d, lanes, to + pm, tm >= 0 ? tm + pm : -1, out_d);
-            ft_put_row(i_s, lanes, to + pm, tm >= 0 ? tm + pm : -1, out_s);
-        }
     }
 }
 

@@ -267,3 +267,18 @@ def test_batches_do_not_change_the_table(runtime):
         for c in whole.channels:
             np.testing.assert_array_equal(rows.channels[c], whole.channels[c])
         assert sum(done) == spec.cells and len(done) == spec.storage_shape[0] * spec.storage_shape[3] // 2
+
+
+@pytest.mark.parametrize("params, quantity", [({}, "intensity"), ({"spec_cos": True}, "brdf"),
+                                              ({"exponent": 1e4}, "intensity"), ({"spec_cos": True}, "intensity")])
+def test_equal_theta_axes_use_the_swap(params, quantity, runtime):
+    """With the same θ axis for L and V the shared-node sum is computed for |θ_V| ≤ θ_L only and
+    stands for (θ_V, θ_L) too: the table still matches the direct kernel everywhere, and its
+    specular sum is exactly symmetric (times ρ_L with spec_cos)."""
+    spec = small("hast2006", params, theta_l=10, theta_v=10, quantity=quantity)
+    assert_kernels_agree(spec, runtime)
+    s = _as_intensity(spec, tabulate(spec, runtime).channels["specular"])
+    TL, _, TV, *_ = storage_grid(spec)
+    if params.get("spec_cos"):  # ρ_L of the float32 angle the kernel sees (tan θ ≈ 1000 at the poles)
+        s = s / np.cos(TL.astype(np.float32).astype(np.float64))
+    np.testing.assert_allclose(s, s.transpose(0, 2, 1, 3, 4), rtol=1e-6, atol=0)  # a few float32 roundings
