@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from fibertab.opencl import Runtime
+from fibertab.tabulate.opencl import Runtime
 from fibertab.tabulate import make_spec, tabulate, tabulate_reference
 
 

@@ -21,7 +21,7 @@ from typing import Any, Callable
 import numpy as np
 
 from fibertab.frame import direction
-from fibertab.table import Table, from_tabulated, load
+from fibertab.loaders.table import Table, from_tabulated, load
 
 HP = 0.5 * np.pi
 
@@ -76,7 +76,7 @@ def bench_table(label: str, table: Table, n: int, repeat: int, rng: np.random.Ge
 def bench_gl(table: Table, n: int, rng: np.random.Generator) -> None:
     import moderngl
 
-    from fibertab import gl
+    from fibertab.loaders import gl
 
     ctx = moderngl.create_standalone_context(backend="egl")
     side = int(np.sqrt(n))

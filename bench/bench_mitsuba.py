@@ -24,7 +24,7 @@ CHILD = """
 import sys, time, json
 import mitsuba as mi
 mi.set_variant(sys.argv[1])
-import fibertab.mitsuba_plugin as plugin
+import fibertab.loaders.mitsuba_plugin as plugin
 plugin.register()
 size, spp, path = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 def scene(bsdf):
@@ -88,7 +88,7 @@ def main() -> None:
 
     path = args.table
     if path is None:
-        from fibertab.exrio import write_table
+        from fibertab.io.exrio import write_table
         from fibertab.tabulate import make_spec, tabulate
 
         path = str(write_table(os.path.join(tempfile.mkdtemp(), "silk.exr"), tabulate(make_spec(height=0.8))))

@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 from fibertab.frame import tbn_from_tangent_normal, to_fibre_frame
-from fibertab.table import Table, from_tabulated, load
+from fibertab.loaders.table import Table, from_tabulated, load
 
 H = 0.8
 
@@ -77,7 +77,7 @@ def mitsuba_variance(path: str, size: int, n: int, renders: int) -> tuple[float,
     except Exception as exc:  # no LLVM backend here
         print(f"  mitsuba llvm_ad_rgb unavailable: {exc}")
         return None
-    import fibertab.mitsuba_plugin as plugin
+    import fibertab.loaders.mitsuba_plugin as plugin
 
     plugin.register()
     out = []
@@ -132,7 +132,7 @@ def main() -> None:
             if args.mitsuba:
                 import tempfile
 
-                from fibertab.exrio import write_table
+                from fibertab.io.exrio import write_table
 
                 path = str(write_table(tempfile.mkdtemp() + f"/n{n:g}.exr", tab))
             tables.append((f"n = {n:g}", table, path))

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import fibertab.tabulate as tb
-from fibertab.opencl import QuadratureRule, Runtime
+from fibertab.tabulate.opencl import QuadratureRule, Runtime
 from fibertab.tabulate import make_spec, storage_grid, tabulate
 
 # --- what each kernel computes, counted from its source (hast2006, Phong, intensities) --------
@@ -251,7 +251,7 @@ def main() -> None:
     print(f"real exponent: default export at n = 20.5 (2^(n log2 b), fitted polynomials) {t_real:.3f} s "
           f"against n = 20 (squaring) {t_int:.3f} s: {t_real / t_int:.2f}x the time")
     print()
-    from fibertab import exrio
+    from fibertab.io import exrio
 
     tab = tabulate(spec20, rt)
     t_tab = best_of(rep, lambda: tabulate(spec20, rt))

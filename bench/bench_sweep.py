@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fibertab import exrio, sweep as sw
-from fibertab.opencl import get_runtime
+from fibertab.io import exrio
+from fibertab.tabulate import sweep as sw
+from fibertab.tabulate.opencl import get_runtime
 from fibertab.tabulate import tabulate
 
 SIZES = [("small", {"resolution": 8, "heights": 4}), ("medium", {"resolution": 16, "heights": 8})]

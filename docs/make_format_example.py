@@ -55,7 +55,7 @@ def export_example() -> tuple[dict[str, Any], dict[str, Any]]:
     """Run the export into a temporary folder; its typed attributes and its JSON document."""
     import OpenEXR
 
-    from fibertab.schema import JSON_ATTRIBUTE
+    from fibertab.io.schema import JSON_ATTRIBUTE
     from fibertab_cli.main import cli
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fibertab.opencl import Runtime
+from fibertab.tabulate.opencl import Runtime
 
 
 @pytest.fixture(scope="session")
@@ -37,7 +37,7 @@ def small_tab(small_spec, runtime):
 @pytest.fixture(scope="session")
 def small_table_path(small_tab, tmp_path_factory):
     """The small table written to an EXR file."""
-    from fibertab.exrio import write_table
+    from fibertab.io.exrio import write_table
 
     return write_table(tmp_path_factory.mktemp("tables") / "small.exr", small_tab)
 

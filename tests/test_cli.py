@@ -83,7 +83,7 @@ def test_info_explains_the_table(run, tmp_path):
                    "6 x 6 x 6 x 6 x 3 = 3888 cells", "rows H, theta_l, theta_v", "diffuse     min",
                    "largest directional albedo", "importance (fixed L, over V)"):
         assert needle in r.output, needle
-    from fibertab.table import load
+    from fibertab.loaders.table import load
 
     a = load(out).max_albedo()["radiance"]["specular"]
     assert f"specular {a:.4g}" in r.output

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 import fibertab
-from fibertab import errors, exrio
+from fibertab import errors
+from fibertab.io import exrio
 from fibertab.frame import direction
 from fibertab.models.base import SQRT3
 from fibertab.tabulate import make_spec, tabulate

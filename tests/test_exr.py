@@ -9,7 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from fibertab import exrio, schema
+from fibertab.io import exrio, schema
 from fibertab.errors import CorruptFileError, ForeignFileError, FormatVersionError, TableFileError
 from fibertab.tabulate import make_spec, tabulate
 

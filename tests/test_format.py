@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 import fibertab
-from fibertab import errors, exrio, table as table_module
+from fibertab import errors
+from fibertab.io import exrio
+from fibertab.loaders import table as table_module
 from fibertab.tabulate import make_spec, tabulate
 from format_cases import CASES, FORMAT_MD, Source, key_table, refusals, with_doc
 
@@ -100,7 +102,7 @@ def test_the_required_keys_are_those_format_md_lists():
         assert f"`{key}` (string, required)" in text or f"`{key}` (object, required" in text
     for key in REQUIRED["layout"][1]:
         assert f"`{key}`" in text.split("| `layout` |")[1].split("\n")[0]
-    assert set(fibertab.schema.REQUIRED_KEYS) | {"format", "format_version"} == set(REQUIRED["top"][1])
+    assert set(fibertab.io.schema.REQUIRED_KEYS) | {"format", "format_version"} == set(REQUIRED["top"][1])
 
 
 @pytest.mark.parametrize("where,key", [(w, k) for w, (_, keys) in REQUIRED.items() for k in keys])

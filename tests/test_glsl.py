@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fibertab.table import from_tabulated
+from fibertab.loaders.table import from_tabulated
 from fibertab.tabulate import make_spec, tabulate
 
 moderngl = pytest.importorskip("moderngl", reason="the gl extra (moderngl) is not installed")
-gl = pytest.importorskip("fibertab.gl")
+gl = pytest.importorskip("fibertab.loaders.gl")
 
 HP = 0.5 * np.pi
 SIZE = 80  # pixels a side of the sphere render
@@ -210,12 +210,14 @@ def test_the_readme_include_line_expands():
 
 
 def test_gl_is_an_attribute_of_the_package():
-    """``import fibertab`` then ``fibertab.gl.upload``, without importing moderngl on import."""
+    """``import fibertab`` then ``fibertab.gl.upload`` (the short name of fibertab.loaders.gl), without
+    importing moderngl on import."""
     import subprocess
     import sys
 
-    code = ("import sys, fibertab; assert 'moderngl' not in sys.modules and 'fibertab.gl' not in sys.modules; "
+    code = ("import sys, fibertab; assert 'moderngl' not in sys.modules and 'fibertab.loaders.gl' not in sys.modules; "
             "assert callable(fibertab.gl.upload) and callable(fibertab.shading.shade); "
+            "assert fibertab.gl is sys.modules['fibertab.loaders.gl']; "
             "assert 'moderngl' not in sys.modules; print('ok')")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
@@ -225,8 +227,8 @@ def test_half_float_upload_and_half_tables(ctx, table, runtime, tmp_path):
     """upload(dtype='f2') stores RG16F texels, half the memory, within half precision of the
     float upload; a table exported with --precision half loads and uploads as half by default,
     losing nothing."""
-    from fibertab.exrio import write_table
-    from fibertab.table import load
+    from fibertab.io.exrio import write_table
+    from fibertab.loaders.table import load
 
     full = gl.upload(ctx, table)
     half = gl.upload(ctx, table, dtype="f2")

@@ -147,7 +147,7 @@ def test_kernel_at_sanity_points(runtime):
 @pytest.mark.parametrize("width", [1, 4])
 def test_other_vector_widths(width, monkeypatch, rng):
     """GPUs run the kernels with one cell per work item (FT_W = 1); CPUs with floatN lanes."""
-    from fibertab.opencl import Runtime
+    from fibertab.tabulate.opencl import Runtime
 
     monkeypatch.setenv("FIBERTAB_VECTOR_WIDTH", str(width))
     rt = Runtime()
@@ -159,7 +159,7 @@ def test_other_vector_widths(width, monkeypatch, rng):
 
 def test_bad_vector_width(monkeypatch):
     from fibertab.errors import DeviceError
-    from fibertab.opencl import Runtime
+    from fibertab.tabulate.opencl import Runtime
 
     monkeypatch.setenv("FIBERTAB_VECTOR_WIDTH", "3")
     with pytest.raises(DeviceError, match="must be 1, 2, 4, 8 or 16"):

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 
 import fibertab
-from fibertab import exrio, schema
+from fibertab.io import exrio, schema
 from fibertab.axes import Axis
 from fibertab.errors import CorruptFileError, ForeignFileError, FormatVersionError, ParameterError, TableFileError
 from fibertab.frame import direction
 from fibertab.models.base import SQRT3
-from fibertab.table import MAX_LOAD_CELLS, Table, from_tabulated, load
+from fibertab.loaders.table import MAX_LOAD_CELLS, Table, from_tabulated, load
 from fibertab.tabulate import make_spec, tabulate
 from fibertab.topology import effective_height
 
@@ -36,7 +36,7 @@ def _random_angles(rng, n, margin=0.0):
 
 
 def _brute_force(table: Table, point) -> np.ndarray:
-    """Multilinear interpolation at one point, written out independently of fibertab.table."""
+    """Multilinear interpolation at one point, written out independently of fibertab.loaders.table."""
     corners = []
     for a, x in zip(table.axes, point):
         s = a.samples
@@ -250,7 +250,7 @@ def test_refuses_a_folded_table_with_asymmetric_partner(runtime, tmp_path):
 def _hostile(tmp_path, counts):
     """A tiny file whose header claims a table of ``counts`` samples per axis (banks1994, 4-D):
     the JSON and the EXR data window both say so, the pixels are not there."""
-    from fibertab.schema import build, dumps
+    from fibertab.io.schema import build, dumps
     from fibertab.tabulate import TableSpec
     from fibertab.models import get_model
 

@@ -18,7 +18,7 @@ import pytest
 pytest.importorskip("pyvista")
 Image = pytest.importorskip("PIL.Image")
 
-from fibertab import render as rd  # noqa: E402
+from fibertab.figures import render as rd  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from fibertab.frame import direction
-from fibertab.table import load
+from fibertab.loaders.table import load
 from fibertab.tabulate import make_spec, tabulate
 from fibertab.topology import effective_height
 
@@ -34,7 +34,7 @@ CHECKS = (0.1, 0.9)  # the checkerboard topology map's two texel values
 @pytest.fixture
 def scalar():
     mi.set_variant("scalar_rgb")
-    import fibertab.mitsuba_plugin as plugin
+    import fibertab.loaders.mitsuba_plugin as plugin
 
     plugin.register()
     return plugin
@@ -42,7 +42,7 @@ def scalar():
 
 @pytest.fixture(scope="module")
 def brdf_table_path(runtime, tmp_path_factory):
-    from fibertab.exrio import write_table
+    from fibertab.io.exrio import write_table
 
     spec = make_spec("hast2006", theta_l=8, phi_l=10, theta_v=8, phi_e=10, heights=4, quantity="brdf")
     return write_table(tmp_path_factory.mktemp("mi") / "brdf.exr", tabulate(spec, runtime))
@@ -221,12 +221,12 @@ import sys, json, numpy as np
 sys.path.insert(0, {str(HERE)!r})
 import mitsuba as mi
 mi.set_variant("llvm_ad_rgb")
-import fibertab.mitsuba_plugin as plugin
+import fibertab.loaders.mitsuba_plugin as plugin
 plugin.register()
 import test_mitsuba as t
 np.save({str(out)!r}, np.array(mi.render(mi.load_dict(t.rectangle_scene({str(small_table_path)!r})), spp=1)))
 # eval on a batch of directions, against the loader
-from fibertab.table import load
+from fibertab.loaders.table import load
 from fibertab.frame import direction
 import drjit as dr
 rng = np.random.default_rng(5)
@@ -280,7 +280,7 @@ def test_filename_goes_through_the_file_resolver(scalar, small_table_path, tmp_p
 
 def test_instances_share_one_table(scalar, small_table_path, brdf_table_path):
     """Materials that differ only in colour share the table; a second file does not evict it."""
-    import fibertab.mitsuba_plugin as plugin
+    import fibertab.loaders.mitsuba_plugin as plugin
 
     a = [mi.load_dict({"type": "fibertab", "filename": str(small_table_path), "diffuse_reflectance": c})
          for c in (0.1, 0.4, 0.7, 0.9)]
@@ -378,10 +378,10 @@ import sys, json, numpy as np
 import mitsuba as mi
 mi.set_variant("llvm_ad_rgb")
 import drjit as dr
-import fibertab.mitsuba_plugin as plugin
+import fibertab.loaders.mitsuba_plugin as plugin
 plugin.register()
 from mitsuba.chi2 import ChiSquareTest, BSDFAdapter, SphericalDomain
-from fibertab.table import load
+from fibertab.loaders.table import load
 path = sys.argv[1]
 res = {}
 def wi_of(deg):

@@ -1,4 +1,4 @@
-"""Lobe plots (fibertab.plot): off-screen renders at a fixed window size, judged by what they show.
+"""Lobe plots (fibertab.figures.lobes): off-screen renders at a fixed window size, judged by what they show.
 
 Every picture test renders the view twice, with and without the part under test (the lobe, the
 wireframe), so that the pixels that part covers are known exactly, and compares them with where
@@ -20,8 +20,8 @@ from fibertab.frame import direction
 pv = pytest.importorskip("pyvista")
 pytest.importorskip("matplotlib")
 
-from fibertab import plot  # noqa: E402
-from fibertab.table import from_tabulated  # noqa: E402
+from fibertab.figures import lobes as plot  # noqa: E402
+from fibertab.loaders.table import from_tabulated  # noqa: E402
 
 SIZE = (480, 320)  # every picture here is rendered at this window size
 
@@ -97,7 +97,7 @@ def grid_points(view):
 # --- no heavy imports, settings -----------------------------------------------------------------
 
 def test_importing_the_plot_module_and_the_cli_loads_neither_pyvista_nor_matplotlib():
-    code = ("import sys, fibertab, fibertab.plot, fibertab_cli.main; "
+    code = ("import sys, fibertab, fibertab.figures.lobes, fibertab_cli.main; "
             "heavy = [m for m in ('pyvista', 'matplotlib', 'vtkmodules') if m in sys.modules]; "
             "assert not heavy, heavy")
     subprocess.run([sys.executable, "-c", code], check=True)

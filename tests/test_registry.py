@@ -8,7 +8,7 @@ import pytest
 
 from fibertab.errors import UnknownModelError
 from fibertab.models import MODELS, get_model
-from fibertab.opencl import QuadratureRule, kernel_dir
+from fibertab.tabulate.opencl import QuadratureRule, kernel_dir
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from fibertab import get_model
-from fibertab import render as rd
+from fibertab.figures import render as rd
 from fibertab.errors import FibertabError, ParameterError
 from fibertab.frame import angles, direction
-from fibertab.table import from_tabulated
+from fibertab.loaders.table import from_tabulated
 from fibertab.topology import SQRT3
 
 # --- renders ----------------------------------------------------------------------------------

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fibertab.bumpmap import MapFileError, fibrous_map, load_map, sample_map
+from fibertab.figures.bumpmap import MapFileError, fibrous_map, load_map, sample_map
 from fibertab.errors import ParameterError
-from fibertab.torus import Camera, Torus
+from fibertab.figures.torus import Camera, Torus
 
 # --- geometry ---------------------------------------------------------------------------------
 

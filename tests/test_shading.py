@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from fibertab.frame import direction
-from fibertab.shading import hat_weights, sample_linear
-from fibertab.table import from_tabulated, load
+from fibertab.loaders.shading import hat_weights, sample_linear
+from fibertab.loaders.table import from_tabulated, load
 from fibertab.tabulate import make_spec, tabulate
 
 KD = np.array([0.8, 0.45, 0.2])
@@ -68,9 +68,9 @@ def test_three_loaders_give_one_colour(small_table_path, tmp_path, rng):
     Mitsuba plugin: the same colours (for an intensity and a brdf table)."""
     moderngl = pytest.importorskip("moderngl", reason="the gl extra is not installed")
     mi = pytest.importorskip("mitsuba", reason="the mitsuba extra is not installed")
-    from fibertab import gl
-    from fibertab.exrio import write_table
-    from fibertab.opencl import Runtime
+    from fibertab.loaders import gl
+    from fibertab.io.exrio import write_table
+    from fibertab.tabulate.opencl import Runtime
 
     try:
         ctx = moderngl.create_standalone_context(backend="egl")
@@ -79,7 +79,7 @@ def test_three_loaders_give_one_colour(small_table_path, tmp_path, rng):
     brdf_path = write_table(tmp_path / "brdf.exr", tabulate(
         make_spec("hast2006", theta_l=8, phi_l=10, theta_v=8, phi_e=10, heights=4, quantity="brdf"), Runtime()))
     mi.set_variant("scalar_rgb")
-    import fibertab.mitsuba_plugin as plugin
+    import fibertab.loaders.mitsuba_plugin as plugin
 
     plugin.register()
     n = 48
@@ -243,7 +243,7 @@ def test_samples_follow_the_lobe(intensity, rng, mode):
 
 def _cosine_angles(rng, n):
     from fibertab.frame import angles
-    from fibertab.shading import square_to_cosine_hemisphere
+    from fibertab.loaders.shading import square_to_cosine_hemisphere
 
     return angles(square_to_cosine_hemisphere(rng.random(n), rng.random(n)))
 

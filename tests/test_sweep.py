@@ -3,7 +3,7 @@
 The cluster is a real ``dask scheduler`` and two real ``dask worker`` processes (one thread each)
 over TCP on 127.0.0.1, on ports the system picks; every process is killed at the end. Workers run
 with ``SOURCE_DATE_EPOCH`` set, and so do the exports the sweep's files are compared with, so
-that equal tables are equal files, byte for byte (fibertab.schema.created).
+that equal tables are equal files, byte for byte (fibertab.io.schema.created).
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 import fibertab
-from fibertab import exrio, sweep as sw
+from fibertab.io import exrio
+from fibertab.tabulate import sweep as sw
 from fibertab.errors import PlanError
 
 distributed = pytest.importorskip("distributed", reason="the sweep extra (dask[distributed]) is not installed")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fibertab.table import from_tabulated
+from fibertab.loaders.table import from_tabulated
 from fibertab.tabulate import make_spec, tabulate
 
 # float32 kernels take mirrored inputs through other branches of the same formulas

@@ -192,7 +192,7 @@ def test_half_precision_is_the_float_table_rounded(runtime):
 def test_other_vector_widths(width, monkeypatch):
     """GPUs run the fast kernel with one φ_E per work item (FT_W = 1); CPUs with floatN lanes.
     φ_E = 10 samples leave a tail that is not a multiple of 4."""
-    from fibertab.opencl import Runtime
+    from fibertab.tabulate.opencl import Runtime
 
     monkeypatch.setenv("FIBERTAB_VECTOR_WIDTH", str(width))
     rt = Runtime()

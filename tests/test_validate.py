@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from fibertab import exrio, schema
-from fibertab.table import from_tabulated
+from fibertab.io import exrio, schema
+from fibertab.loaders.table import from_tabulated
 from fibertab.tabulate import make_spec, tabulate
-from fibertab.validate import validate
+from fibertab.tabulate.validate import validate
 
 
 def _write_with_header(path, source, edit):
@@ -98,7 +98,7 @@ def test_cli_report(small_table_path, run):
     # the same seed gives the same points, hence the same figures as the text report
     assert f"{d['rms_rel']:.3%}" in r.output
     # the largest directional albedo, per transport mode and channel
-    from fibertab.table import load
+    from fibertab.loaders.table import load
 
     want = load(small_table_path).max_albedo()
     for mode in ("radiance", "importance"):
@@ -129,7 +129,7 @@ def test_default_export_meets_the_accuracy_targets(runtime):
 
 def test_default_tolerance_follows_the_pixel_type(runtime):
     """float32 tables must hold their model to 1e-4 of the peak at the samples; half to 2e-3."""
-    from fibertab.validate import DEFAULT_TOLERANCE, HALF_TOLERANCE
+    from fibertab.tabulate.validate import DEFAULT_TOLERANCE, HALF_TOLERANCE
 
     spec = make_spec("hast2006", theta_l=6, phi_l=6, theta_v=6, phi_e=6, heights=3)
     table = from_tabulated(tabulate(spec, runtime))

@@ -135,8 +135,9 @@ def export(model: str, output: Path, exponent: float | None, lobe: str | None, s
     not an existing file without --force) and so is the memory the export needs: about the
     table itself plus one chunk (--force-size goes on anyway).
     """
-    from fibertab import exrio, tabulate as tb
-    from fibertab.opencl import Runtime
+    from fibertab import tabulate as tb
+    from fibertab.io import exrio
+    from fibertab.tabulate.opencl import Runtime
 
     try:
         m = fibertab.get_model(model)
@@ -282,8 +283,8 @@ def info(file: Path, as_json: bool, stats: bool) -> None:
     """Show what the table FILE holds: model, parameters, quantity, axes and layout."""
     import numpy as np
 
-    from fibertab import exrio
-    from fibertab.schema import JSON_ATTRIBUTE
+    from fibertab.io import exrio
+    from fibertab.io.schema import JSON_ATTRIBUTE
 
     try:
         if as_json:
@@ -296,8 +297,8 @@ def info(file: Path, as_json: bool, stats: bool) -> None:
         for line in describe(doc, file):
             click.echo(line)
         if stats:
-            from fibertab.table import load
-            from fibertab.validate import albedo_lines
+            from fibertab.loaders.table import load
+            from fibertab.tabulate.validate import albedo_lines
 
             tf = exrio.read_table(file)
             for name, img in tf.channels.items():
@@ -335,7 +336,7 @@ def models(as_json: bool) -> None:
 @cli.command(context_settings=CONTEXT)
 def devices() -> None:
     """List the OpenCL devices; the default one is marked with *."""
-    from fibertab.opencl import list_devices, select_device
+    from fibertab.tabulate.opencl import list_devices, select_device
 
     try:
         found = list_devices()

@@ -1,6 +1,6 @@
 """``fibertab plot``: the lobe of a table or a model in an interactive pyvista window, or a PNG.
 
-pyvista and matplotlib load only when the command runs (fibertab.plot imports them on use).
+pyvista and matplotlib load only when the command runs (fibertab.figures.lobes imports them on use).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import click
 
 from fibertab.errors import FibertabError, ParameterError
 from fibertab_cli.common import CONTEXT, Phases, check_output, fail, require
-CHANNELS = ("diffuse", "specular", "sum")  # fibertab.plot.CHANNELS, without importing it for --help
+CHANNELS = ("diffuse", "specular", "sum")  # fibertab.figures.lobes.CHANNELS, without importing it for --help
 
 
 def _window_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
@@ -98,8 +98,8 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
     """
     require("plot", [("pyvista", "pyvista"), ("matplotlib", "matplotlib")])
     import fibertab
-    from fibertab import plot
-    from fibertab.exrio import read_header
+    from fibertab.figures import lobes as plot
+    from fibertab.io.exrio import read_header
     from fibertab_cli.main import _parse_param
 
     phases = Phases(quiet)

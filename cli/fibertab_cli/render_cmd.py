@@ -10,9 +10,9 @@ from typing import Any
 import click
 
 from fibertab.errors import FibertabError, ParameterError
-from fibertab.render import DEFAULT_LIGHTS, Settings
+from fibertab.figures.render import DEFAULT_LIGHTS, Settings
 from fibertab_cli.common import CONTEXT, Phases, check_output, check_size, fail, require
-#: the library's defaults, shown in the help (fibertab.render holds no heavy imports)
+#: the library's defaults, shown in the help (fibertab.figures.render holds no heavy imports)
 _DEFAULTS = Settings()
 
 
@@ -113,10 +113,11 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
     fibertab render -o torus.png --direct         # also report table vs model
     fibertab render -o torus.png --exr torus.exr  # also the linear image
     """
-    from fibertab import exrio, render as rd
-    from fibertab.bumpmap import DEFAULT_SEED, fibrous_map, load_map
-    from fibertab.opencl import Runtime
-    from fibertab.table import from_tabulated, load
+    from fibertab.figures import render as rd
+    from fibertab.io import exrio
+    from fibertab.figures.bumpmap import DEFAULT_SEED, fibrous_map, load_map
+    from fibertab.tabulate.opencl import Runtime
+    from fibertab.loaders.table import from_tabulated, load
     _fail = fail
     require("render", [("PIL", "Pillow")])
     try:

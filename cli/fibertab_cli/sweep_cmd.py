@@ -1,4 +1,4 @@
-"""``fibertab sweep``: a family of tables from a plan, on a Dask cluster (fibertab.sweep)."""
+"""``fibertab sweep``: a family of tables from a plan, on a Dask cluster (fibertab.tabulate.sweep)."""
 
 from __future__ import annotations
 
@@ -138,7 +138,7 @@ def command(plan: Path | None, output: Path, params: tuple[str, ...], scheduler:
     Exit status: 0 when every table is done, else the number of failed tables (at most 100);
     130 after Ctrl-C, 143 after SIGTERM (no partial file is left under a final name).
     """
-    from fibertab import sweep as sw
+    from fibertab.tabulate import sweep as sw
     from fibertab_cli.main import _fail
 
     try:

@@ -33,8 +33,8 @@ def command(file: Path, points: int, samples: int, seed: int, tolerance: float |
     Exits with 1 when the table does not match its own header at the sample points (its pixels
     are not the model's values there, within --tolerance).
     """
-    from fibertab.exrio import read_header
-    from fibertab.validate import validate
+    from fibertab.io.exrio import read_header
+    from fibertab.tabulate.validate import validate
 
     try:
         read_header(file)  # a missing, foreign or damaged file is refused before any progress shows

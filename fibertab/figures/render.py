@@ -5,12 +5,12 @@ method, Poulin–Fournier, Hast's varying topology, and varying topology with a 
 under two lighting conditions. This module renders that grid from fibertab's own tables:
 
 * :class:`Scene` holds what every panel shares: the torus seen by an orthographic camera
-  (:mod:`fibertab.torus`), each ray hit's fibre frame (T, B, N), its mathematical height
+  (:mod:`fibertab.figures.torus`), each ray hit's fibre frame (T, B, N), its mathematical height
   H_math (MODEL.md §6.2, :func:`fibertab.topology.torus_height`) and its height with the
   topology map, H_eff = clamp(H_math + m, 0, √3) (§6.1, :func:`fibertab.topology.effective_height`);
 * a *shader* maps fibre-frame light and view vectors and a height to (I_d, I_s):
-  :class:`TableShader` looks them up in a :class:`~fibertab.table.Table` through
-  :meth:`~fibertab.table.Table.eval`, the path a user's renderer takes, and
+  :class:`TableShader` looks them up in a :class:`~fibertab.loaders.table.Table` through
+  :meth:`~fibertab.loaders.table.Table.eval`, the path a user's renderer takes, and
   :class:`DirectShader` evaluates the model itself (its OpenCL kernel or the NumPy reference);
 * :func:`render` shades every panel: radiance = E·(k_d I_d + k_s I_s) + ambient·k_d per
   colour channel (MODEL.md §7: the intensities already hold the cosine), averaged over each
@@ -48,14 +48,14 @@ from typing import Any, Callable, Mapping, Protocol, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fibertab.bumpmap import fibrous_map, sample_map
+from fibertab.figures.bumpmap import fibrous_map, sample_map
 from fibertab.errors import FibertabError, ParameterError
 from fibertab.frame import angles, tbn_from_tangent_normal, to_fibre_frame
 from fibertab.models import get_model
 from fibertab.models.base import Params
-from fibertab.shading import shade
+from fibertab.loaders.shading import shade
 from fibertab.topology import TORUS_MAPPINGS, TORUS_RADIUS_RATIO, effective_height, torus_height
-from fibertab.torus import Camera, Hits, Torus
+from fibertab.figures.torus import Camera, Hits, Torus
 
 __all__ = [
     "ROWS", "MODELS_NEEDED", "DEFAULT_LIGHTS", "Row", "Settings", "Scene", "Shader", "TableShader",
@@ -234,7 +234,7 @@ class Shader(Protocol):
 class TableShader:
     """Shades through the loader: :meth:`Table.eval`, multilinear in the table's axes."""
 
-    table: Any  # fibertab.table.Table
+    table: Any  # fibertab.loaders.table.Table
 
     @property
     def model(self) -> str:
@@ -299,7 +299,7 @@ def export_tables(
     φ_L ≥ 0 are computed, a quarter of the cells) and unfolded by the loader.
     ``progress(label, cells)`` may return a callback that receives the cells of each chunk.
     """
-    from fibertab.opencl import get_runtime
+    from fibertab.tabulate.opencl import get_runtime
     from fibertab.tabulate import make_spec, tabulate
 
     rt = runtime if runtime is not None else get_runtime()
@@ -374,7 +374,7 @@ def render(scene: Scene, shaders: Mapping[str, Shader], rows: Sequence[Row] = RO
                 values[sl] = shader(light[sl], view[sl], H[sl])
                 if progress is not None:
                     progress(min(chunk, hits.count - a))
-            # radiance = E (k_d/π I_d + k_s I_s) + ambient k_d  (fibertab.shading.shade, FORMAT.md §12)
+            # radiance = E (k_d/π I_d + k_s I_s) + ambient k_d  (fibertab.loaders.shading.shade, FORMAT.md §12)
             rgb = s.light_intensity * shade(values[:, :1], values[:, 1:], kd, ks) + s.ambient * kd
             image[i, j] = hits.resolve(rgb, s.background)
     return Render(s, tuple(rows), image, scene)
@@ -474,7 +474,7 @@ def interpolation_error(table: Any, light: Array, view: Array, H: Array | None =
 
     ``errors`` is :func:`error_table` of ``table`` (computed if not given).
     """
-    from fibertab.table import multilinear
+    from fibertab.loaders.table import multilinear
 
     errors = error_table(table) if errors is None else errors
     tl, pl = angles(light)
@@ -784,7 +784,7 @@ def _usual_mode(path: Path) -> None:
 
 def write_png(path: str | os.PathLike[str], image: Any, *, overwrite: bool = False) -> Path:
     """Write a Pillow image as PNG atomically (temporary file, then rename)."""
-    from fibertab.exrio import atomic_path, check_writable
+    from fibertab.io.exrio import atomic_path, check_writable
 
     path = check_writable(path, overwrite)
     with atomic_path(path, overwrite) as tmp:
@@ -805,7 +805,7 @@ def write_exr(path: str | os.PathLike[str], rgb: ArrayLike, *, attributes: Mappi
     """
     import OpenEXR
 
-    from fibertab.exrio import atomic_path, check_writable
+    from fibertab.io.exrio import atomic_path, check_writable
 
     arr = np.asarray(rgb, dtype=np.float32)
     if arr.ndim != 3 or arr.shape[-1] != 3:

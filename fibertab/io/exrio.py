@@ -1,7 +1,7 @@
 """Reading and writing table files (the one module that owns OpenEXR I/O).
 
 A table is one single-part scanline EXR with two channels, ``diffuse`` and ``specular``, and a
-string attribute ``fibertab`` holding the JSON document of :mod:`fibertab.schema`; a few typed
+string attribute ``fibertab`` holding the JSON document of :mod:`fibertab.io.schema`; a few typed
 ``fibertab:*`` attributes mirror the essentials for tools that only show headers.
 
 Writes are atomic: the file is written under a temporary name in the target folder and renamed
@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from fibertab import __version__
 from fibertab.axes import Axis
 from fibertab.errors import CorruptFileError, ForeignFileError, TableFileError
-from fibertab.schema import JSON_ATTRIBUTE, build, dumps, loads
+from fibertab.io.schema import JSON_ATTRIBUTE, build, dumps, loads
 
 EXR_MAGIC = b"\x76\x2f\x31\x01"
 TMP_PREFIX = ".fibertab-partial-"

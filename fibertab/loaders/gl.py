@@ -1,10 +1,10 @@
-"""Tables on the GPU: upload a :class:`~fibertab.table.Table` to moderngl textures and look it up
-in GLSL with the shipped include ``fibertab/glsl/fibertab.glsl``.
+"""Tables on the GPU: upload a :class:`~fibertab.loaders.table.Table` to moderngl textures and look it up
+in GLSL with the shipped include ``fibertab/loaders/glsl/fibertab.glsl``.
 
->>> import moderngl, fibertab, fibertab.gl
+>>> import moderngl, fibertab, fibertab.loaders.gl
 >>> ctx = moderngl.create_standalone_context(backend="egl")                 # doctest: +SKIP
->>> prog = ctx.program(vertex_shader=vs, fragment_shader=fibertab.gl.expand_includes(fs))  # doctest: +SKIP
->>> gpu = fibertab.gl.upload(ctx, fibertab.load("silk.exr"))                # doctest: +SKIP
+>>> prog = ctx.program(vertex_shader=vs, fragment_shader=fibertab.loaders.gl.expand_includes(fs))  # doctest: +SKIP
+>>> gpu = fibertab.loaders.gl.upload(ctx, fibertab.load("silk.exr"))                # doctest: +SKIP
 >>> gpu.bind(prog)       # textures on units 0 and 1, the ft_* uniforms set  # doctest: +SKIP
 
 The include interpolates exactly as the Python loader does (multilinear in the axes' own
@@ -51,12 +51,12 @@ class GLError(FibertabError, RuntimeError):
 
 def glsl_path() -> Path:
     """The include's path (inside the installed package)."""
-    return Path(str(resources.files("fibertab") / "glsl" / INCLUDE))
+    return Path(str(resources.files("fibertab.loaders") / "glsl" / INCLUDE))
 
 
 def glsl_source() -> str:
     """The text of ``fibertab.glsl``: paste it after your shader's ``#version`` line."""
-    return (resources.files("fibertab") / "glsl" / INCLUDE).read_text(encoding="utf-8")
+    return (resources.files("fibertab.loaders") / "glsl" / INCLUDE).read_text(encoding="utf-8")
 
 
 def expand_includes(source: str) -> str:
@@ -173,7 +173,7 @@ class GLTable:
 
 def upload(ctx: Any, table: Any, *, width: int | None = None, rows: int | None = None,
            dtype: str = "auto") -> GLTable:
-    """Upload ``table`` (a :class:`~fibertab.table.Table`) to textures of the moderngl context ``ctx``.
+    """Upload ``table`` (a :class:`~fibertab.loaders.table.Table`) to textures of the moderngl context ``ctx``.
 
     ``width`` and ``rows`` override the texels per row and rows per layer of the data texture
     (within the context's limits, :func:`limits`). ``dtype`` is the data texels' type: ``"f4"``

@@ -2,8 +2,8 @@
 
 >>> import mitsuba as mi
 >>> mi.set_variant("scalar_rgb")                      # or llvm_ad_rgb, cuda_ad_rgb  # doctest: +SKIP
->>> import fibertab.mitsuba_plugin
->>> fibertab.mitsuba_plugin.register()                                              # doctest: +SKIP
+>>> import fibertab.loaders.mitsuba_plugin
+>>> fibertab.loaders.mitsuba_plugin.register()                                              # doctest: +SKIP
 >>> bsdf = mi.load_dict({"type": "fibertab", "filename": "silk.exr", "height": 0.8,
 ...                      "diffuse_reflectance": {"type": "rgb", "value": [0.7, 0.1, 0.1]},
 ...                      "specular_reflectance": 0.3})                              # doctest: +SKIP
@@ -27,7 +27,7 @@ Properties:
   whose ∂p/∂u is per triangle).
 * ``sampling``: ``"mis"`` (the default: the tabulated lobe and the cosine by MIS) or ``"cosine"``
   (cosine sampling only, for comparisons).
-* ``conserve_energy`` (false): shade with :meth:`fibertab.table.Table.energy_conserving`, so that
+* ``conserve_energy`` (false): shade with :meth:`fibertab.loaders.table.Table.energy_conserving`, so that
   k_d + k_s ≤ 1 keeps every albedo ≤ 1; by default the poster's unnormalised lobe.
 
 Shading (docs/FORMAT.md §12): ``eval`` returns f_r·cos θ_o with L = ``wo`` (towards the light) and
@@ -36,16 +36,16 @@ V = ``si.wi`` in radiance transport,
     eval = k_d/π · I_d(L, V; H) + k_s · I_s(L, V; H),
 
 (I_d, I_s) the table's intensities (a brdf table's values times N·L), interpolated exactly as
-:meth:`fibertab.table.Table.eval` does; importance transport evaluates the adjoint
+:meth:`fibertab.loaders.table.Table.eval` does; importance transport evaluates the adjoint
 f_r(L = wi, V = wo)·cos θ_o. Two components, flagged and selectable through ``ctx.type_mask``
 and ``ctx.component``: 0 = the diffuse (``DiffuseReflection``), 1 = the specular
 (``GlossyReflection``). ``sample`` draws wo by one-sample MIS of the tabulated specular lobe and
-the cosine distribution (:mod:`fibertab.shading`), ``pdf`` is that mixture's exact density.
+the cosine distribution (:mod:`fibertab.loaders.shading`), ``pdf`` is that mixture's exact density.
 
 JIT variants run the lookup and the sampler with Dr.Jit gathers (bench/bench_mitsuba.py: about
 5x the time of ``roughconductor``); scalar variants call the Python loader's one-point paths
-(:meth:`~fibertab.table.Table.lookup`, :meth:`~fibertab.table.Table.pdf_one`,
-:meth:`~fibertab.table.Table.draw_one`), tens of microseconds per call, far slower than a
+(:meth:`~fibertab.loaders.table.Table.lookup`, :meth:`~fibertab.loaders.table.Table.pdf_one`,
+:meth:`~fibertab.loaders.table.Table.draw_one`), tens of microseconds per call, far slower than a
 built-in plugin: render with a JIT variant where speed matters.
 """
 
@@ -92,9 +92,9 @@ def resolve(filename: str) -> Path:
 
 
 def load_table(path: str | os.PathLike[str], conserve_energy: bool = False) -> Any:
-    """The :class:`~fibertab.table.Table` at ``path``, loaded once per file version and kept while
+    """The :class:`~fibertab.loaders.table.Table` at ``path``, loaded once per file version and kept while
     any instance uses it."""
-    from fibertab.table import load
+    from fibertab.loaders.table import load
 
     p = Path(path).resolve()
     try:
@@ -143,7 +143,7 @@ def bsdf_class() -> type:
 def _make_class(mi: Any) -> type:
     import drjit as dr
 
-    from fibertab.shading import INV_PI
+    from fibertab.loaders.shading import INV_PI
 
     jit = not variant_is_scalar(mi.variant())
     F = mi.BSDFFlags
@@ -151,7 +151,7 @@ def _make_class(mi: Any) -> type:
     glossy_flags = F.GlossyReflection | F.FrontSide | F.Anisotropic
 
     class FibertabBSDF(mi.BSDF):  # type: ignore[misc, valid-type]
-        """Shading with a fibertab table (see :mod:`fibertab.mitsuba_plugin`)."""
+        """Shading with a fibertab table (see :mod:`fibertab.loaders.mitsuba_plugin`)."""
 
         def __init__(self, props: Any) -> None:
             mi.BSDF.__init__(self, props)
@@ -191,7 +191,7 @@ def _make_class(mi: Any) -> type:
             given = [k for k in ("tangent_map", "tangent_axis") if k in props]
             if len(given) > 1 or (given and ("rotation" in props or "tangent" in props)):
                 raise ParameterError("give one of tangent_map, tangent_axis, or tangent/rotation")
-            from fibertab.shading import check_strategy
+            from fibertab.loaders.shading import check_strategy
 
             self.sampling = check_strategy(str(props.get("sampling", "mis")))
             self.brdf = self.table.quantity == "brdf"
@@ -429,7 +429,7 @@ class _JitTable:
 
     def sampler(self, mode: str) -> dict[str, Any]:
         if mode not in self.samplers:
-            from fibertab.shading import INV_PI, raw_albedo
+            from fibertab.loaders.shading import INV_PI, raw_albedo
 
             mi = self.mi
             ls = self.table.sampler(mode)

@@ -257,7 +257,7 @@ class LobeSampler:
         """Node indices ``[n, 2^k]`` (of ``cdf``), their first cells in the table's data, and the
         interpolation weights of the nodes around each point of the fixed direction's
         coordinates (clamped, as a lookup does)."""
-        from fibertab.table import locate
+        from fibertab.loaders.table import locate
 
         n = coords[0].size
         idx = np.zeros((n, 1), dtype=np.intp)

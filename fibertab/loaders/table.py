@@ -307,7 +307,7 @@ class Table:
         tbn = tbn_from_tangent_normal(tangent, normal)
         return self.eval(to_fibre_frame(light, tbn), to_fibre_frame(view, tbn), H, topology=topology)
 
-    # --- shading, albedo and sampling (docs/FORMAT.md §12, fibertab.shading) ------------------
+    # --- shading, albedo and sampling (docs/FORMAT.md §12, fibertab.loaders.shading) ------------------
 
     def intensities(self, light: Any, view: Any, H: ArrayLike | None = None, *,
                     topology: ArrayLike | None = None) -> NDArray[np.float64]:
@@ -327,7 +327,7 @@ class Table:
         ``kd``, ``ks`` (albedo of the fibres' Lambertian surface, specular colour) broadcast
         against ``[..., 1]``: colours ``[C]`` give ``[..., C]``, a number ``[..., 1]``.
         """
-        from fibertab.shading import shade
+        from fibertab.loaders.shading import shade
 
         ds = self.intensities(light, view, H, topology=topology)
         return shade(ds[..., :1], ds[..., 1:], np.asarray(kd, dtype=np.float64), np.asarray(ks, dtype=np.float64))
@@ -344,7 +344,7 @@ class Table:
         ``(n_θ, n_φ[, n_H], 2)``: in ``radiance`` transport a(V) = ∫ f_r (N·L) dω_L (the camera
         side), in ``importance`` transport a(L) = ∫ f_r (N·V) dω_V (the adjoint). Exact for the
         table's interpolant; computed once per mode."""
-        from fibertab.shading import albedo, check_mode
+        from fibertab.loaders.shading import albedo, check_mode
 
         if check_mode(mode) not in self._albedo:
             self._albedo[mode] = albedo(self, mode)
@@ -384,17 +384,17 @@ class Table:
         return float(s.get("diffuse", 1.0)), float(s.get("specular", 1.0))
 
     def sampler(self, mode: str = "radiance") -> Any:
-        """The :class:`~fibertab.shading.LobeSampler` of the specular lobe for ``mode``, built on
+        """The :class:`~fibertab.loaders.shading.LobeSampler` of the specular lobe for ``mode``, built on
         first use from the table's data."""
-        from fibertab.shading import LobeSampler, check_mode
+        from fibertab.loaders.shading import LobeSampler, check_mode
 
         if check_mode(mode) not in self._samplers:
             self._samplers[mode] = LobeSampler(self, mode)
         return self._samplers[mode]
 
     def scalar_sampler(self, mode: str = "radiance") -> Any:
-        """The :class:`~fibertab.shading.ScalarSampler` of :meth:`sampler` (one point at a time)."""
-        from fibertab.shading import ScalarSampler, raw_albedo
+        """The :class:`~fibertab.loaders.shading.ScalarSampler` of :meth:`sampler` (one point at a time)."""
+        from fibertab.loaders.shading import ScalarSampler, raw_albedo
 
         key = "scalar_" + mode
         if key not in self._samplers:
@@ -426,7 +426,7 @@ class Table:
     def draw_one(self, out: Sequence[float], u: Sequence[float], kd: float, ks: float, H: float | None,
                  mode: str = "radiance", strategy: str = "mis") -> tuple[tuple[float, float, float], bool]:
         """:meth:`sample`'s direction for one point (floats), and whether the lobe drew it."""
-        from fibertab.shading import cosine_hemisphere1
+        from fibertab.loaders.shading import cosine_hemisphere1
 
         if strategy != "cosine":
             ss = self.scalar_sampler(mode)
@@ -447,7 +447,7 @@ class Table:
         return coords
 
     def _alpha(self, coords: list, kd: NDArray, ks: NDArray, mode: str, strategy: str = "mis") -> NDArray[np.float64]:
-        from fibertab.shading import INV_PI, check_strategy, mixture_fraction, raw_albedo
+        from fibertab.loaders.shading import INV_PI, check_strategy, mixture_fraction, raw_albedo
 
         if check_strategy(strategy) == "cosine":
             return np.zeros(coords[0].size)
@@ -494,7 +494,7 @@ class Table:
         """The solid-angle density [sr⁻¹] with which :meth:`sample` draws ``other`` given ``out``
         (fibre-frame unit vectors ``[..., 3]``): α·p_lobe + (1 − α)·(N·ω)/π (α = 0 with
         ``strategy="cosine"``)."""
-        from fibertab.shading import cosine_pdf
+        from fibertab.loaders.shading import cosine_pdf
 
         out = np.asarray(out, dtype=np.float64)
         other = np.asarray(other, dtype=np.float64)
@@ -513,7 +513,7 @@ class Table:
     def _draw(self, out: ArrayLike, u: ArrayLike, kd: ArrayLike, ks: ArrayLike, H: ArrayLike | None,
               topology: ArrayLike | None, mode: str, strategy: str = "mis") -> tuple[NDArray, NDArray[np.bool_]]:
         """The drawn directions (flat ``[n, 3]``) and whether each came from the lobe sampler."""
-        from fibertab.shading import square_to_cosine_hemisphere
+        from fibertab.loaders.shading import square_to_cosine_hemisphere
 
         out = np.asarray(out, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
@@ -538,7 +538,7 @@ class Table:
         V in ``radiance`` transport, which draws L; L in ``importance`` transport, which draws V)
         from uniform numbers ``u[..., 3]``.
 
-        One-sample MIS of the specular lobe (:class:`~fibertab.shading.LobeSampler`) and cosine
+        One-sample MIS of the specular lobe (:class:`~fibertab.loaders.shading.LobeSampler`) and cosine
         sampling, chosen with probability α = k_s·a_s / (k_d·a_d + k_s·a_s) from the channels'
         albedos (``strategy="cosine"``: cosine sampling only, the strategy before tables had a
         sampler). Returns ``(direction [..., 3], pdf [...], weight [..., C])`` with
@@ -571,7 +571,7 @@ def _as_angles(w: Any) -> tuple[tuple[NDArray, NDArray], NDArray[np.bool_]]:
 def from_tabulated(tab: Any) -> Table:
     """A :class:`Table` straight from a :class:`~fibertab.tabulate.Tabulated` (no file)."""
     from fibertab import __version__
-    from fibertab.schema import build
+    from fibertab.io.schema import build
 
     spec = tab.spec
     height, width = spec.image_shape
@@ -614,7 +614,7 @@ def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conse
     checked before any pixel is read: a table larger than ``max_cells`` (unfolded) or than half
     the machine's memory is refused before memory is allocated for it.
     """
-    from fibertab.exrio import read_header, read_table
+    from fibertab.io.exrio import read_header, read_table
 
     doc = read_header(path)
     axes = doc["_axes"]

@@ -14,7 +14,7 @@ from fibertab.axes import (ANGLE_AXES, HEIGHT_AXIS, THETA_INSET, Axis, angle_axi
 from fibertab.errors import KernelError, ParameterError
 from fibertab.models import get_model
 from fibertab.models.base import Model, Params, check_height
-from fibertab.opencl import QuadratureRule, Runtime, get_runtime
+from fibertab.tabulate.opencl import QuadratureRule, Runtime, get_runtime
 
 QUANTITIES = ("intensity", "brdf")
 PRECISIONS = {"float": np.float32, "half": np.float16}

@@ -41,7 +41,7 @@ def _cl() -> Any:
 
 def kernel_dir() -> Path:
     """The folder with the OpenCL sources: inside the installed package, else the checkout's."""
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parents[1]  # the package fibertab/, this module is in fibertab/tabulate/
     for candidate in (here / "kernels", here.parent / "kernels"):
         if (candidate / "fibertab.h").is_file():
             return candidate

@@ -12,9 +12,9 @@ product is taken, and an explicit ``[[tables]]`` list (each crossed with the pro
     lobe = ["phong", "blinn"]
 
 Each table is built from the same :func:`fibertab.tabulate.make_spec` arguments as
-``fibertab export`` takes and written by the same :func:`fibertab.exrio.write_table`, so a sweep's
+``fibertab export`` takes and written by the same :func:`fibertab.io.exrio.write_table`, so a sweep's
 table is the export's file: byte for byte, except the second it was written
-(``generator.created``), which ``SOURCE_DATE_EPOCH`` fixes for both (:func:`fibertab.schema.created`).
+(``generator.created``), which ``SOURCE_DATE_EPOCH`` fixes for both (:func:`fibertab.io.schema.created`).
 
 The engine is ``dask.distributed`` (the ``sweep`` extra): an embedded ``LocalCluster`` or an
 existing scheduler. Every task tabulates on its worker's own OpenCL runtime. Where the workers
@@ -22,7 +22,7 @@ see the output folder (a probe file in it tells them), they write the files and 
 manifest row; elsewhere they return the arrays and the client writes. A table with more cells
 than ``slab_cells`` is cut into slabs of whole H slices (H is the slowest storage axis), computed
 as separate tasks and streamed into the file in storage order by the client, a bounded window of
-slabs at a time (:func:`fibertab.exrio.stream_table`). A worker that dies has its tasks rerun by
+slabs at a time (:func:`fibertab.io.exrio.stream_table`). A worker that dies has its tasks rerun by
 Dask elsewhere (the scheduler's ``allowed-failures``); a task that raises something other than a
 fibertab error is retried ``retries`` times (``Client.submit(retries=)``). Bad parameters fail their
 own table only. ``DIR/manifest.jsonl`` gets one JSON line per finished table; a rerun skips every
@@ -390,8 +390,8 @@ def same_table(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
     header apart from ``generator.created`` (the second each was written)."""
     import OpenEXR
 
-    from fibertab import exrio
-    from fibertab.schema import JSON_ATTRIBUTE
+    from fibertab.io import exrio
+    from fibertab.io.schema import JSON_ATTRIBUTE
 
     ta, tb_ = exrio.read_table(a), exrio.read_table(b)
     if ta.channels.keys() != tb_.channels.keys():
@@ -421,8 +421,8 @@ def _worker_address() -> str:
 
 
 def _same_document(path: Path, spec: Any) -> bool:
-    from fibertab import exrio
-    from fibertab.schema import build
+    from fibertab.io import exrio
+    from fibertab.io.schema import build
 
     try:
         doc = exrio.read_header(path)
@@ -447,8 +447,8 @@ def run_table(name: str, spec: Any, folder: str, probe: str | None, device: str 
     whose result was lost with its worker) is taken as it is, checked against the spec.
     A fibertab error becomes a failed row; any other exception propagates, for Dask to retry.
     """
-    from fibertab import exrio
-    from fibertab.opencl import get_runtime
+    from fibertab.io import exrio
+    from fibertab.tabulate.opencl import get_runtime
     from fibertab.tabulate import tabulate
 
     t0 = time.perf_counter()
@@ -480,7 +480,7 @@ def run_table(name: str, spec: Any, folder: str, probe: str | None, device: str 
 
 def run_slab(spec: Any, h0: int, h1: int, device: str | None, chunk: int) -> dict[str, Any]:
     """Tabulate the H slices h0 ≤ i < h1 of ``spec`` (a Dask task); return their image rows."""
-    from fibertab.opencl import get_runtime
+    from fibertab.tabulate.opencl import get_runtime
     from fibertab.tabulate import tabulate
 
     t0 = time.perf_counter()
@@ -520,7 +520,7 @@ def folder_lock(folder: Path) -> Iterator[None]:
 
 def remove_partials(folder: Path) -> int:
     """Remove the temporary files that killed writers left behind (never a file under a final name)."""
-    from fibertab.exrio import TMP_PREFIX
+    from fibertab.io.exrio import TMP_PREFIX
 
     n = 0
     for p in folder.glob(TMP_PREFIX + "*"):
@@ -669,7 +669,7 @@ def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engin
     along H (default: from the smallest worker memory limit). ``on_row(row)`` is called with each
     manifest row as it is appended, ``on_cells(n)`` as cells are finished.
     """
-    from fibertab import exrio
+    from fibertab.io import exrio
     from fibertab.tabulate import Tabulated
 
     distributed = _distributed()

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from fibertab.axes import HEIGHT_AXIS
 from fibertab.errors import ParameterError
-from fibertab.table import CHANNELS, Table, load
+from fibertab.loaders.table import CHANNELS, Table, load
 
 #: the table fails when a sample differs from the model by more than this fraction of the
 #: channel's peak: float32 kernels err by ≤ 3e-4 there (MODEL.md tangencies, grazing views),
@@ -148,7 +148,7 @@ def _fmt_input(name: str, v: float) -> str:
 
 
 def _reference(table: Table, coords: list[NDArray[np.float64]]) -> NDArray[np.float64]:
-    from fibertab.schema import parameters
+    from fibertab.io.schema import parameters
 
     model, params = parameters(table.meta)
     n = coords[0].size

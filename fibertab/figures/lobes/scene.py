@@ -10,7 +10,7 @@ model evaluated directly with its float64 reference, can be overlaid as a wirefr
 interpolation error shows. Beside the 3-D view, the polar slices across the fibres (the N-B
 plane) and along them (the N-T plane).
 
->>> from fibertab import plot
+>>> from fibertab.figures import lobes as plot
 >>> view = plot.lobe_view("silk.exr", theta_l=30, H=0.8)             # doctest: +SKIP
 >>> view.show()                                  # a window; in Jupyter: view.show(jupyter_backend="server")
 >>> plot.screenshot("lobe.png", "silk.exr", channel="specular", log=True)   # doctest: +SKIP
@@ -39,7 +39,7 @@ from fibertab.models import get_model
 from fibertab.models.base import SQRT3, Params, check_height
 
 if TYPE_CHECKING:  # pragma: no cover
-    from fibertab.table import Table
+    from fibertab.loaders.table import Table
 
 __all__ = [
     "CHANNELS", "PlotError", "LobeSettings", "LobeSource", "TableSource", "ModelSource", "LobeView",
@@ -242,7 +242,7 @@ def make_sources(table: "str | os.PathLike[str] | Table | None" = None, *, model
 
     ``params`` given without ``model`` change the table's model's parameters for the overlay.
     """
-    from fibertab.table import Table, load
+    from fibertab.loaders.table import Table, load
 
     if table is None:
         if model is None:
@@ -870,7 +870,7 @@ def lobe_view(table: "str | os.PathLike[str] | Table | None" = None, *, model: s
               overlay: bool = True, theta_l: float = 30.0, phi_l: float = 0.0, H: float | None = None,
               channel: str = "sum", weights: tuple[float, float] = (1.0, 1.0), log: bool = False,
               **view_options: Any) -> LobeView:
-    """A :class:`LobeView` of a table (a path or a :class:`~fibertab.table.Table`) or of a model.
+    """A :class:`LobeView` of a table (a path or a :class:`~fibertab.loaders.table.Table`) or of a model.
 
     See :func:`make_sources` for what is overlaid; ``view_options`` go to :class:`LobeView`
     (``resolution``, ``slices``, ``widgets``, ``off_screen``, ``window_size``, ``scale``, ``notebook``).
@@ -896,7 +896,7 @@ def screenshot(path: str | os.PathLike[str], table: "str | os.PathLike[str] | Ta
     it is written atomically (a temporary file, then renamed), replacing an existing file only
     with ``overwrite``.
     """
-    from fibertab.render import write_png
+    from fibertab.figures.render import write_png
 
     out = Path(path)
     if out.suffix.lower() != ".png":
