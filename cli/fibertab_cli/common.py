@@ -26,6 +26,30 @@ def fail(exc: FibertabError) -> click.ClickException:
     return click.UsageError(str(exc)) if isinstance(exc, ParameterError) else click.ClickException(str(exc))
 
 
+def parse_param(model: Any, item: str) -> tuple[str, Any]:
+    """One ``--param NAME=VALUE`` of ``model`` (a registered model) as (name, typed value)."""
+    if "=" not in item:
+        raise ParameterError(f"--param takes NAME=VALUE; got {item!r}")
+    name, raw = (s.strip() for s in item.split("=", 1))
+    names = model.params_type.names()
+    if name not in names:
+        raise ParameterError(f"unknown parameter {name!r} for model {model.name!r}; "
+                             f"its parameters are: {', '.join(names)}")
+    default = getattr(model.params_type(), name)
+    try:
+        if isinstance(default, bool):
+            low = raw.lower()
+            if low not in ("true", "false", "1", "0", "yes", "no", "on", "off"):
+                raise ValueError
+            return name, low in ("true", "1", "yes", "on")
+        if isinstance(default, float):
+            return name, float(raw)
+        return name, raw
+    except ValueError:
+        raise ParameterError(f"parameter {name!r} of {model.name}: {raw!r} is not a valid "
+                             f"{type(default).__name__}") from None
+
+
 class OneLineErrors(click.Group):
     """A group whose errors are one line on stderr: ``Error: ... (see 'fibertab CMD -h')``.
 

@@ -22,6 +22,7 @@ from fibertab.errors import FibertabError, ParameterError
 
 from fibertab_cli.common import CONTEXT, OneLineErrors, check_output, check_size, gib
 from fibertab_cli.common import fail as _fail
+from fibertab_cli.common import parse_param as _parse_param
 
 
 @click.group(cls=OneLineErrors, context_settings=CONTEXT)
@@ -52,29 +53,6 @@ def cli() -> None:
     Counts of an export's axes are --theta-l-samples, --phi-l-samples, --theta-v-samples and
     --phi-e-samples. Errors are one line; usage errors exit with 2, other failures with 1.
     """
-
-
-def _parse_param(model: Any, item: str) -> tuple[str, Any]:
-    if "=" not in item:
-        raise ParameterError(f"--param takes NAME=VALUE; got {item!r}")
-    name, raw = (s.strip() for s in item.split("=", 1))
-    names = model.params_type.names()
-    if name not in names:
-        raise ParameterError(f"unknown parameter {name!r} for model {model.name!r}; "
-                             f"its parameters are: {', '.join(names)}")
-    default = getattr(model.params_type(), name)
-    try:
-        if isinstance(default, bool):
-            low = raw.lower()
-            if low not in ("true", "false", "1", "0", "yes", "no", "on", "off"):
-                raise ValueError
-            return name, low in ("true", "1", "yes", "on")
-        if isinstance(default, float):
-            return name, float(raw)
-        return name, raw
-    except ValueError:
-        raise ParameterError(f"parameter {name!r} of {model.name}: {raw!r} is not a valid "
-                             f"{type(default).__name__}") from None
 
 
 class _Terminated(BaseException):

@@ -13,7 +13,7 @@ from typing import Any
 import click
 
 from fibertab.errors import FibertabError, ParameterError
-from fibertab_cli.common import CONTEXT, Phases, check_output, fail, require
+from fibertab_cli.common import CONTEXT, Phases, check_output, fail, parse_param, require
 CHANNELS = ("diffuse", "specular", "sum")  # fibertab.figures.lobes.CHANNELS, without importing it for --help
 
 
@@ -100,7 +100,6 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
     import fibertab
     from fibertab.figures import lobes as plot
     from fibertab.io.exrio import read_header
-    from fibertab_cli.main import _parse_param
 
     phases = Phases(quiet)
     try:
@@ -122,7 +121,7 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
     try:
         table = phases.run(f"reading {file}", lambda: fibertab.load(file)) if file is not None else None
         target = fibertab.get_model(model) if model is not None else fibertab.get_model(table.model)
-        values: dict[str, Any] = dict(_parse_param(target, p) for p in params)
+        values: dict[str, Any] = dict(parse_param(target, p) for p in params)
         options: dict[str, Any] = dict(
             model=model, params=values or None, quantity=quantity, overlay=overlay, theta_l=theta_l,
             phi_l=phi_l, H=height, channel=channel, weights=(kd, ks), log=log, slices=slices, scale=scale,

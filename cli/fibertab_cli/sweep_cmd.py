@@ -11,6 +11,7 @@ from typing import Any
 import click
 
 from fibertab.errors import FibertabError, PlanError
+from fibertab_cli.common import fail as _fail
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 #: the exit status counts failed tables up to this
@@ -139,7 +140,6 @@ def command(plan: Path | None, output: Path, params: tuple[str, ...], scheduler:
     130 after Ctrl-C, 143 after SIGTERM (no partial file is left under a final name).
     """
     from fibertab.tabulate import sweep as sw
-    from fibertab_cli.main import _fail
 
     try:
         if plan is None and not params:
