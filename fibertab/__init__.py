@@ -12,8 +12,7 @@ comparison and the lobe plots); ``errors``, ``frame``, ``axes`` and ``topology``
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
+from fibertab._version import __version__
 from fibertab.errors import FibertabError
 from fibertab.models import DEFAULT_MODEL, MODELS, get_model
 

@@ -148,3 +148,16 @@ def height_axis(n: int) -> Axis:
     """n nodes of [0, √3], both ends included (H = 0 and H = √3 are the same topology)."""
     n = _count(HEIGHT_AXIS, n)
     return Axis(HEIGHT_AXIS, np.linspace(0.0, SQRT3, n), "nodes", (0.0, SQRT3))
+
+
+def locate(samples: NDArray[np.float64], x: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """Lower sample index i and the weight t of sample i + 1 for each x, clamped at the ends.
+
+    ``samples[i] ≤ x ≤ samples[i + 1]`` with ``0 ≤ i ≤ n − 2``; x outside the samples is moved to
+    the nearest end (t = 0 or 1). NaN stays NaN in t.
+    """
+    x = np.clip(x, samples[0], samples[-1])
+    i = np.clip(np.searchsorted(samples, x, side="right") - 1, 0, samples.size - 2)
+    lo = samples[i]
+    t = (x - lo) / (samples[i + 1] - lo)
+    return i, t

@@ -22,7 +22,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 from numpy.typing import NDArray
 
-from fibertab import __version__
+from fibertab._version import __version__
 from fibertab.axes import Axis
 from fibertab.errors import CorruptFileError, ForeignFileError, TableFileError
 from fibertab.io.schema import JSON_ATTRIBUTE, build, dumps, loads

@@ -45,6 +45,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from fibertab.axes import locate
 from fibertab.errors import ParameterError
 
 INV_PI = 1.0 / math.pi
@@ -257,8 +258,6 @@ class LobeSampler:
         """Node indices ``[n, 2^k]`` (of ``cdf``), their first cells in the table's data, and the
         interpolation weights of the nodes around each point of the fixed direction's
         coordinates (clamped, as a lookup does)."""
-        from fibertab.loaders.table import locate
-
         n = coords[0].size
         idx = np.zeros((n, 1), dtype=np.intp)
         off = np.zeros((n, 1), dtype=np.intp)

@@ -24,7 +24,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fibertab.axes import ANGLE_AXES, HEIGHT_AXIS, Axis
+from fibertab.axes import ANGLE_AXES, HEIGHT_AXIS, Axis, locate
 from fibertab.errors import CorruptFileError, ParameterError, TableFileError
 from fibertab.frame import angles, direction, tbn_from_tangent_normal, to_fibre_frame
 from fibertab.topology import effective_height
@@ -75,19 +75,6 @@ def unfold(data: NDArray, axes: list[Axis]) -> tuple[NDArray, list[Axis]]:
         data = np.concatenate([mirrored, data], axis=i)
         axes[i] = _mirror(axes[i])
     return data, axes
-
-
-def locate(samples: NDArray[np.float64], x: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
-    """Lower sample index i and the weight t of sample i + 1 for each x, clamped at the ends.
-
-    ``samples[i] ≤ x ≤ samples[i + 1]`` with ``0 ≤ i ≤ n − 2``; x outside the samples is moved to
-    the nearest end (t = 0 or 1). NaN stays NaN in t.
-    """
-    x = np.clip(x, samples[0], samples[-1])
-    i = np.clip(np.searchsorted(samples, x, side="right") - 1, 0, samples.size - 2)
-    lo = samples[i]
-    t = (x - lo) / (samples[i + 1] - lo)
-    return i, t
 
 
 _locate = locate  # the name other modules used before
@@ -570,7 +557,7 @@ def _as_angles(w: Any) -> tuple[tuple[NDArray, NDArray], NDArray[np.bool_]]:
 
 def from_tabulated(tab: Any) -> Table:
     """A :class:`Table` straight from a :class:`~fibertab.tabulate.Tabulated` (no file)."""
-    from fibertab import __version__
+    from fibertab._version import __version__
     from fibertab.io.schema import build
 
     spec = tab.spec

@@ -249,11 +249,11 @@ class Job:
 
 def spec_from_row(row: Mapping[str, Any]) -> tuple[Any, str, dict[str, Any], dict[str, Any]]:
     """(spec, model, parameters, settings) of a row: the same ``make_spec`` call as ``fibertab export``."""
-    import fibertab
     from fibertab import tabulate as tb
+    from fibertab.models import DEFAULT_MODEL, get_model
 
     settings = {k: _coerce(k, v, SETTINGS[k], "setting") for k, v in row.items() if k in SETTINGS}
-    model = fibertab.get_model(settings.get("model", fibertab.DEFAULT_MODEL))
+    model = get_model(settings.get("model", DEFAULT_MODEL))
     names = model.params_type.names()
     values = {}
     for k, v in row.items():
