@@ -7,7 +7,7 @@
  * in SIMD lanes (PoCL turns floatN arithmetic and built-ins into wide SIMD; GPUs use FT_W = 1).
  * Conditions are therefore masks and select(), never branches on per-lane values.
  *
- * Build options (set by fibertab/opencl.py):
+ * Build options (set by fibertab/tabulate/opencl.py and engine.py):
  *   FT_W            lanes per work item: 1, 2, 4, 8 or 16
  *   FT_LOBE_BLINN   0: Phong R·V lobe (default), 1: Blinn n·h lobe
  *   FT_SPEC_COS     1: multiply the lobe by n·L (reciprocal specular)

@@ -22,6 +22,7 @@ from fibertab.errors import FibertabError, ParameterError
 
 from fibertab_cli.common import CONTEXT, OneLineErrors, check_output, check_size, gib
 from fibertab_cli.common import fail as _fail
+from fibertab_cli.common import parse_param as _parse_param
 
 
 @click.group(cls=OneLineErrors, context_settings=CONTEXT)
@@ -52,29 +53,6 @@ def cli() -> None:
     Counts of an export's axes are --theta-l-samples, --phi-l-samples, --theta-v-samples and
     --phi-e-samples. Errors are one line; usage errors exit with 2, other failures with 1.
     """
-
-
-def _parse_param(model: Any, item: str) -> tuple[str, Any]:
-    if "=" not in item:
-        raise ParameterError(f"--param takes NAME=VALUE; got {item!r}")
-    name, raw = (s.strip() for s in item.split("=", 1))
-    names = model.params_type.names()
-    if name not in names:
-        raise ParameterError(f"unknown parameter {name!r} for model {model.name!r}; "
-                             f"its parameters are: {', '.join(names)}")
-    default = getattr(model.params_type(), name)
-    try:
-        if isinstance(default, bool):
-            low = raw.lower()
-            if low not in ("true", "false", "1", "0", "yes", "no", "on", "off"):
-                raise ValueError
-            return name, low in ("true", "1", "yes", "on")
-        if isinstance(default, float):
-            return name, float(raw)
-        return name, raw
-    except ValueError:
-        raise ParameterError(f"parameter {name!r} of {model.name}: {raw!r} is not a valid "
-                             f"{type(default).__name__}") from None
 
 
 class _Terminated(BaseException):
@@ -135,8 +113,9 @@ def export(model: str, output: Path, exponent: float | None, lobe: str | None, s
     not an existing file without --force) and so is the memory the export needs: about the
     table itself plus one chunk (--force-size goes on anyway).
     """
-    from fibertab import exrio, tabulate as tb
-    from fibertab.opencl import Runtime
+    from fibertab import tabulate as tb
+    from fibertab.io import exrio
+    from fibertab.tabulate.opencl import Runtime
 
     try:
         m = fibertab.get_model(model)
@@ -282,8 +261,8 @@ def info(file: Path, as_json: bool, stats: bool) -> None:
     """Show what the table FILE holds: model, parameters, quantity, axes and layout."""
     import numpy as np
 
-    from fibertab import exrio
-    from fibertab.schema import JSON_ATTRIBUTE
+    from fibertab.io import exrio
+    from fibertab.io.schema import JSON_ATTRIBUTE
 
     try:
         if as_json:
@@ -296,8 +275,8 @@ def info(file: Path, as_json: bool, stats: bool) -> None:
         for line in describe(doc, file):
             click.echo(line)
         if stats:
-            from fibertab.table import load
-            from fibertab.validate import albedo_lines
+            from fibertab.loaders.table import load
+            from fibertab.tabulate.validate import albedo_lines
 
             tf = exrio.read_table(file)
             for name, img in tf.channels.items():
@@ -335,7 +314,7 @@ def models(as_json: bool) -> None:
 @cli.command(context_settings=CONTEXT)
 def devices() -> None:
     """List the OpenCL devices; the default one is marked with *."""
-    from fibertab.opencl import list_devices, select_device
+    from fibertab.tabulate.opencl import list_devices, select_device
 
     try:
         found = list_devices()

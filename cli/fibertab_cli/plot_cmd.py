@@ -1,6 +1,6 @@
 """``fibertab plot``: the lobe of a table or a model in an interactive pyvista window, or a PNG.
 
-pyvista and matplotlib load only when the command runs (fibertab.plot imports them on use).
+pyvista and matplotlib load only when the command runs (fibertab.figures.lobes imports them on use).
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from typing import Any
 import click
 
 from fibertab.errors import FibertabError, ParameterError
-from fibertab_cli.common import CONTEXT, Phases, check_output, fail, require
-CHANNELS = ("diffuse", "specular", "sum")  # fibertab.plot.CHANNELS, without importing it for --help
+from fibertab_cli.common import CONTEXT, Phases, check_output, fail, parse_param, require
+CHANNELS = ("diffuse", "specular", "sum")  # fibertab.figures.lobes.CHANNELS, without importing it for --help
 
 
 def _window_size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
@@ -98,9 +98,8 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
     """
     require("plot", [("pyvista", "pyvista"), ("matplotlib", "matplotlib")])
     import fibertab
-    from fibertab import plot
-    from fibertab.exrio import read_header
-    from fibertab_cli.main import _parse_param
+    from fibertab.figures import lobes as plot
+    from fibertab.io.exrio import read_header
 
     phases = Phases(quiet)
     try:
@@ -122,7 +121,7 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
     try:
         table = phases.run(f"reading {file}", lambda: fibertab.load(file)) if file is not None else None
         target = fibertab.get_model(model) if model is not None else fibertab.get_model(table.model)
-        values: dict[str, Any] = dict(_parse_param(target, p) for p in params)
+        values: dict[str, Any] = dict(parse_param(target, p) for p in params)
         options: dict[str, Any] = dict(
             model=model, params=values or None, quantity=quantity, overlay=overlay, theta_l=theta_l,
             phi_l=phi_l, H=height, channel=channel, weights=(kd, ks), log=log, slices=slices, scale=scale,
