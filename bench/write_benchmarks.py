@@ -42,6 +42,16 @@ in a child process; its peak resident memory against the size of the output.""")
     ("Lookups in a loaded table",
      ["bench_lookup.py"],
      "Vectorised multilinear lookups of `Table.eval` per second."),
+    ("Importance sampling",
+     ["bench_sampling.py", "--mitsuba"],
+     """Pixel variance of a specular-only fibre sphere at equal samples per pixel, with the tables'
+importance sampling (`Table.sample`, MIS with cosine sampling) and with cosine sampling alone,
+in Python and through the Mitsuba plugin (llvm_ad_rgb), at n = 20 and 200 (`bench/bench_sampling.py`
+describes the scene)."""),
+    ("The Mitsuba plugin against Mitsuba's own BSDF",
+     ["bench_mitsuba.py"],
+     """Render time of a sphere with the `fibertab` BSDF against `roughconductor`, and against a
+trivial Python BSDF (the floor of any Python plugin), per variant."""),
     ("Sweeps on Dask",
      ["bench_sweep.py"],
      """`fibertab sweep` throughput (tables/s, cells/s) on an embedded Dask `LocalCluster` of 1 and 2
@@ -53,9 +63,9 @@ devices are what a sweep scales with."""),
 ]
 
 
-def run(script: str) -> str:
+def run(script: str, *args: str) -> str:
     path = HERE / script
-    proc = subprocess.run([sys.executable, str(path)], capture_output=True, text=True, cwd=ROOT)
+    proc = subprocess.run([sys.executable, str(path), *args], capture_output=True, text=True, cwd=ROOT)
     if proc.returncode != 0:
         raise SystemExit(f"{script} failed:\n{proc.stderr}")
     return proc.stdout.strip()
@@ -81,12 +91,12 @@ def main() -> None:
            f"({platform.machine()}, Python {platform.python_version()}). Every figure below is the "
            "output of the command above it, from that one run. No GPU was at hand for this run: the "
            "kernels run on any OpenCL device (`--device gpu`), and GPU figures belong here when one is.", ""]
-    for title, (script, *_), text in SECTIONS:
+    for title, (script, *args), text in SECTIONS:
         if not (HERE / script).exists():
             continue
         print(f"running {script} ...", file=sys.stderr)
-        result = run(script)
-        out += [f"## {title}", "", text, "", f"`python bench/{script}`", ""]
+        result = run(script, *args)
+        out += [f"## {title}", "", text, "", f"`python bench/{' '.join([script, *args])}`", ""]
         out += as_markdown(result) + [""]
     (ROOT / "BENCHMARKS.md").write_text("\n".join(out).rstrip() + "\n")
     print(f"wrote {ROOT / 'BENCHMARKS.md'}", file=sys.stderr)
