@@ -505,25 +505,53 @@ def _triples(spec: TableSpec, sym: _Symmetry) -> tuple[NDArray, ...]:
             off.astype(np.int64), moff.astype(np.int64))
 
 
-def output_array(n: int, dtype) -> NDArray:
+def output_array(n: int, dtype, populate: bool = True) -> NDArray:
     """A 1-D output array of ``n`` items, page-aligned (each whole-vector store of the kernels
-    fills one cache line; NumPy's own arrays start 16 bytes into a page) and, on Linux, with its
-    pages mapped up front (MAP_POPULATE): one system call instead of a page fault per 4 KiB,
+    fills one cache line; NumPy's own arrays start 16 bytes into a page) and, on Linux, an
+    anonymous mapping whose pages are mapped up front (MAP_POPULATE; with ``populate=False`` the
+    caller maps them, see :func:`_populate`): a system call instead of a page fault per 4 KiB,
     which on the machines measured here cost more than the whole tabulation (0.85 s for the
     default table's 272 MiB through np.empty, 0.1 s populated; BENCHMARKS.md)."""
     import mmap
 
     nbytes = max(1, n * np.dtype(dtype).itemsize)
-    populate = getattr(mmap, "MAP_POPULATE", 0)
+    flag = getattr(mmap, "MAP_POPULATE", 0) if populate else 0
     if hasattr(mmap, "MAP_ANONYMOUS"):
         try:
-            buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | populate)
+            buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | flag)
             return np.frombuffer(buf, dtype=dtype, count=n)
         except (OSError, ValueError):
             pass
     raw = np.empty(nbytes + 4096, dtype=np.uint8)
     start = -raw.ctypes.data % 4096
     return raw[start:start + nbytes].view(dtype)[:n]
+
+
+_MADV_POPULATE_WRITE = 23  # Linux 5.14: fault pages in, writable, contents unchanged
+
+
+def _populate(array: NDArray, first: int, stop: int) -> bool:
+    """Map the pages of ``array[first:stop]`` (MADV_POPULATE_WRITE), leaving their contents as
+    they are, so that it may run while a kernel writes the neighbouring cells; False where the
+    system cannot (then the caller should have populated up front)."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return False
+    page = 4096
+    base = array.ctypes.data
+    lo = (base + first * array.itemsize) // page * page
+    hi = -(-(base + stop * array.itemsize) // page) * page
+    if hi <= lo:
+        return True
+    return libc.madvise(ctypes.c_void_p(lo), ctypes.c_size_t(hi - lo), _MADV_POPULATE_WRITE) == 0
+
+
+def _can_populate_late() -> bool:
+    probe = output_array(1024, np.uint8, populate=False)
+    return _populate(probe, 0, probe.size)
 
 
 def workspace_bytes(spec: TableSpec, kernel: str = "fast", chunk: int | None = None) -> int:
@@ -568,7 +596,9 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
     n_seg = {"hast2006": 2, "poulin1990": 2}.get(model.name, 0)
     hdr_floats = 6 + 2 * {"hast2006": 2, "poulin1990": 1}.get(model.name, 0)
 
-    out = {c: output_array(spec.cells, spec.dtype) for c in spec.channels}
+    # map the output's pages batch by batch, each while the kernel computes the batch before it
+    late = _can_populate_late()
+    out = {c: output_array(spec.cells, spec.dtype, populate=not late) for c in spec.channels}
     mf = cl.mem_flags
     f32 = np.float32
     bufs: list = []
@@ -606,6 +636,8 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
         row = npe
         cells_per_row = max(1, cells_per_triple * row)
         rows = _MAX_TRIPLES // row if chunk is None else chunk // cells_per_row
+        if late and chunk is None:  # at least 8 batches, so that mapping the output overlaps
+            rows = min(rows, -(-(n_tri // row) // 8))
         rows = int(max(1, min(rows, n_tri // row)))
         batch = rows * row
         b_hdr = scratch(batch * hdr_floats * 4)
@@ -623,6 +655,15 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
         # groups (a core idle, the default table 10x slower) and gave each setup group of many
         # items private node lists of their own (2.5x slower)
         local = (1, 1) if rt.info.kind == "cpu" else None
+        block = ntl * ntv * npl * npe  # cells of one H slice
+
+        def map_batch(t0: int) -> None:
+            if late and t0 < n_tri:  # the H slices this batch's triples write
+                h0, h1 = int(tri_h[t0]), int(tri_h[min(t0 + batch, n_tri) - 1]) + 1
+                for v in out.values():
+                    _populate(v, h0 * block, h1 * block)
+
+        map_batch(0)
         for t0 in range(0, n_tri, batch):
             count = min(batch, n_tri - t0)
             setup(rt.queue, (count // row,), None if local is None else (1,), b_th, b_tpl, b_tpe,
@@ -632,6 +673,8 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
             main(rt.queue, (n_blocks, count // row), local, b_pair, b_poff, b_pmoff, b_rho2,
                  b_poff2, b_pmoff2, np.int32(n_pair), b_toff, b_tmoff, np.int32(t0), np.int32(npe), b_hdr, b_s2,
                  b_w, b_nn, p0, p1, *outs)
+            rt.queue.flush()
+            map_batch(t0 + batch)  # while the device computes this one
             if progress is not None:
                 rt.queue.finish()
                 progress(count * cells_per_triple)
