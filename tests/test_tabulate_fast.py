@@ -242,7 +242,7 @@ def test_pow_polynomials_are_accurate():
         d = _pow_defines(n)
         exp2 = np.polynomial.Polynomial(coeffs(d["FT_EXP2_C"]))
         f = np.linspace(-0.5, 0.5, 1001)
-        assert np.max(np.abs(exp2(f) / np.exp2(f) - 1)) < 1e-7
+        assert np.max(np.abs(exp2(f) / np.exp2(f) - 1)) < 1.2e-6
         if "FT_LOG1P_C" in d:
             q = np.polynomial.Polynomial(coeffs(d["FT_LOG1P_C"]))
             x = np.linspace(1e-9, float(d["FT_X_CUT"].rstrip("f")), 1001)
@@ -251,7 +251,7 @@ def test_pow_polynomials_are_accurate():
         else:
             p = np.polynomial.Polynomial(coeffs(d["FT_LOG2_C"]))
             u = np.linspace(math.sqrt(0.5) - 1, math.sqrt(2) - 1, 1001)
-            assert np.max(np.abs(u * p(u) - np.log2(1 + u))) < 1e-7
+            assert np.max(np.abs(u * p(u) - np.log2(1 + u))) < 1e-6
     d = _pow_defines(20.0)
     assert (d["FT_N_INT"], d["FT_N_BITS"]) == (20, 5) and float(d["FT_B_MIN"].rstrip("f")) ** 20 == pytest.approx(2.0 ** -100)
 

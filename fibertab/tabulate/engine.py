@@ -385,7 +385,9 @@ def _pow_defines(n: float) -> dict[str, object]:
         b_min = 2.0 ** (-100.0 / n) if n > 0 else 0.0
         return {"FT_N_INT": int(n), "FT_N_BITS": int(n).bit_length(), "FT_B_MIN": f"{b_min:.9e}f"}
     defines: dict[str, object] = {}
-    exp2_c = _fit(np.exp2, -0.5, 0.5, 2e-8)
+    # relative errors ε of log2 and exp2 move S by at most ε·|y|·2^y ≤ ε/e absolute (y = n log2 b):
+    # 1e-6 is 4e-7, far below float32's own n·3e-8 and the 2e-5 tolerance
+    exp2_c = _fit(np.exp2, -0.5, 0.5, 1e-6)
     defines.update({"FT_EXP2_N": exp2_c.size, "FT_EXP2_C": _fmt_floats(exp2_c)})
     if n > SQUARING_MAX:
         cut = 24.0 / n
@@ -393,7 +395,7 @@ def _pow_defines(n: float) -> dict[str, object]:
         defines.update({"FT_LOG1P_N": q.size, "FT_LOG1P_C": _fmt_floats(q), "FT_X_CUT": f"{cut:.9e}f"})
     else:
         lo, hi = math.sqrt(0.5) - 1.0, math.sqrt(2.0) - 1.0
-        c = _fit(lambda u: -_log2_1mx_over_x(-u), lo, hi, 2e-8)
+        c = _fit(lambda u: -_log2_1mx_over_x(-u), lo, hi, 1e-6)
         defines.update({"FT_LOG2_N": c.size, "FT_LOG2_C": _fmt_floats(c)})
     return defines
 
