@@ -282,3 +282,16 @@ def test_equal_theta_axes_use_the_swap(params, quantity, runtime):
     if params.get("spec_cos"):  # ρ_L of the float32 angle the kernel sees (tan θ ≈ 1000 at the poles)
         s = s / np.cos(TL.astype(np.float32).astype(np.float64))
     np.testing.assert_allclose(s, s.transpose(0, 2, 1, 3, 4), rtol=1e-6, atol=0)  # a few float32 roundings
+
+
+@pytest.mark.parametrize("model", list(MODELS))
+def test_tile_segments_match_the_kernel(model):
+    """The host sizes the fast kernel's buffers from Model.tile_segments; each .cl declares them."""
+    import re
+
+    from fibertab.tabulate.opencl import kernel_dir
+
+    src = (kernel_dir() / f"{model}.cl").read_text()
+    arcs = int(re.search(r"#define FT_N_ARCS (\d+)", src).group(1))
+    floors = re.search(r"#define FT_N_FLOORS (\d+)", src)
+    assert MODELS[model].tile_segments == (arcs, int(floors.group(1)) if floors else 0)

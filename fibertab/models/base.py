@@ -88,6 +88,9 @@ class Model:
     has_height: ClassVar[bool] = False
     #: what each parameter means, for help texts
     parameter_help: ClassVar[dict[str, str]] = {}
+    #: (arcs, floor segments) of one period of the profile, as the model's .cl file declares
+    #: them (FT_N_ARCS, FT_N_FLOORS) for the fast tabulation kernel; (0, 0): no profile
+    tile_segments: ClassVar[tuple[int, int]] = (0, 0)
 
     def intensities(self, d: Dirs, H: Array, params: Params) -> tuple[Array, Array]:
         """(I_d, I_s), the cosine-weighted diffuse and specular values (MODEL.md §7)."""

@@ -409,9 +409,9 @@ def fast_kernel_defines(model: Model, params: Params, quantity: str, precision: 
     defines["FT_N_REAL"] = f"{n:.9e}f"
     defines.update(_pow_defines(n))
     lobe = getattr(params, "lobe", "phong")
-    shared = model.name != "banks1994" and rule.applies(lobe, n)
+    n_arcs, n_floors = model.tile_segments
+    shared = n_arcs > 0 and rule.applies(lobe, n)  # a profile to integrate (not banks1994)
     defines["FT_SHARED"] = int(shared)
-    n_arcs, n_floors = {"hast2006": (2, 0), "poulin1990": (1, 1)}.get(model.name, (0, 0))
     if shared:
         x, w = np.polynomial.legendre.leggauss(rule.nodes)
         defines.update({"FT_Q_M": rule.nodes, "FT_Q_X": _fmt_floats(x), "FT_Q_WT": _fmt_floats(w),
@@ -595,8 +595,9 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
     # (θ_L, θ_V) cells per pair on average, times the B → −B image: cells each triple fills
     cells_per_triple = pairs.cells * (2 if sym.b else 1)
     k_max = int(defines["FT_K_MAX"])
-    n_seg = {"hast2006": 2, "poulin1990": 2}.get(model.name, 0)
-    hdr_floats = 6 + 2 * {"hast2006": 2, "poulin1990": 1}.get(model.name, 0)
+    n_arcs, n_floors = model.tile_segments
+    n_seg = n_arcs + n_floors  # intervals per (H, φ) (kernels/ft_tab.h FT_N_SEG)
+    hdr_floats = 6 + 2 * n_arcs  # a triple's header (FT_HDR)
 
     # map the output's pages batch by batch, each while the kernel computes the batch before it
     late = _can_populate_late()
