@@ -7,11 +7,12 @@
  *   ft_setup_triples  per (H, φ_L, φ_E):   visible ∩ lit intervals, the closed-form diffuse
  *                                          (§3.4), the normalisation (3.2) and the specular
  *                                          quadrature nodes, which do not depend on θ
- *   ft_tabulate_fast  per (θ_L, θ_V) pair of a triple, FT_W pairs in the lanes of a work item:
- *                                          per node one FMA, a max and the power
+ *   ft_tabulate_fast  per (θ_L, θ_V) pair of FT_W triples of one (H, φ_L) row (consecutive φ_E
+ *                     in the lanes of a work item): per node one FMA, a max and the power, and
+ *                     whole-vector stores of each value and its mirror images
  *
  * Phong lobe, (1.2): R(φ)·V = cos(θ_L + θ_V) − 2 ρ_L ρ_V sin²(φ − φ*), φ* = (φ_L + φ_E)/2.
- * The peak φ* depends on the triple alone, and θ enters only through top = cos(θ_L + θ_V) and
+ * The peak φ* depends on the triple alone, and θ enters only through cos(θ_L + θ_V) and
  * A2 = 2 ρ_L ρ_V. So the quadrature nodes φ_k of (3.6) can be fixed per triple: graded pieces
  * from φ* outwards (first width FT_Q_W0 ~ the narrowest lobe that matters, each FT_Q_G times the
  * last), FT_Q_M Gauss–Legendre nodes each, which resolve every lobe width from FT_Q_W0 up to the
@@ -20,12 +21,12 @@
  * x_k = x0 + A2 s_k, x0 = 2 sin²((θ_L + θ_V)/2) (the cancellation-free form of the direct kernel).
  *
  * Where the lobe's support edge (x = 1) can fall inside an arc with a kink or jump of low
- * order (Phong, n < FT_SHARED_MIN_N on the host side) and where the peak moves with θ (Blinn),
- * fixed nodes do not converge fast enough: FT_SHARED = 0 then integrates per cell, like the
+ * order (Phong, n < SharedNodes.MIN_EXPONENT on the host side) and where the peak moves with
+ * θ (Blinn), fixed nodes do not converge fast enough: FT_SHARED = 0 then integrates per cell, like the
  * direct kernel, over the triple's intervals (still without any visibility work per cell).
  *
- * The setup kernels are built with FT_W = 1 (one triple per work item); the main kernel with
- * the device's width. Build options besides those of fibertab.h:
+ * The setup kernels are built with FT_W = 1 (one (H, φ) or one (H, φ_L) row of triples per
+ * work item); the main kernel with the device's width (docs/MODEL.md §3.5 has the maths). Build options besides those of fibertab.h:
  *   FT_N_ARCS, FT_N_FLOORS   the tile's arcs and floor segments (the model's .cl file)
  *   FT_SHARED                1: shared nodes (above); 0: per-cell quadrature
  *   FT_Q_M, FT_Q_X, FT_Q_WT  Gauss–Legendre rule of one piece of the shared nodes
