@@ -14,7 +14,7 @@ from fibertab.axes import (ANGLE_AXES, HEIGHT_AXIS, THETA_INSET, Axis, angle_axi
 from fibertab.errors import KernelError, ParameterError
 from fibertab.models import get_model
 from fibertab.models.base import Model, Params, check_height
-from fibertab.tabulate.opencl import QuadratureRule, Runtime, get_runtime
+from fibertab.tabulate.opencl import QuadratureRule, Runtime, c_floats, get_runtime
 
 QUANTITIES = ("intensity", "brdf")
 PRECISIONS = {"float": np.float32, "half": np.float16}
@@ -351,10 +351,6 @@ _PAIR_FLOATS = 8
 _MAX_TRIPLES = 1 << 14
 
 
-def _fmt_floats(values) -> str:
-    return "{" + ",".join(f"{float(v):.9e}f" for v in values) + "}"
-
-
 #: the largest whole exponent that the fast kernels raise by repeated squaring of 1 − x, whose
 #: float32 rounding costs n·3e-8 of the value (3e-6 at 128); above, 2^(n·x·Q(x)) keeps x exact
 SQUARING_MAX = 128
@@ -388,15 +384,15 @@ def _pow_defines(n: float) -> dict[str, object]:
     # relative errors ε of log2 and exp2 move S by at most ε·|y|·2^y ≤ ε/e absolute (y = n log2 b):
     # 1e-6 is 4e-7, far below float32's own n·3e-8 and the 2e-5 tolerance
     exp2_c = _fit(np.exp2, -0.5, 0.5, 1e-6)
-    defines.update({"FT_EXP2_N": exp2_c.size, "FT_EXP2_C": _fmt_floats(exp2_c)})
+    defines.update({"FT_EXP2_N": exp2_c.size, "FT_EXP2_C": c_floats(exp2_c)})
     if n > SQUARING_MAX:
         cut = 24.0 / n
         q = _fit(_log2_1mx_over_x, 0.0, cut, 2e-9)
-        defines.update({"FT_LOG1P_N": q.size, "FT_LOG1P_C": _fmt_floats(q), "FT_X_CUT": f"{cut:.9e}f"})
+        defines.update({"FT_LOG1P_N": q.size, "FT_LOG1P_C": c_floats(q), "FT_X_CUT": f"{cut:.9e}f"})
     else:
         lo, hi = math.sqrt(0.5) - 1.0, math.sqrt(2.0) - 1.0
         c = _fit(lambda u: -_log2_1mx_over_x(-u), lo, hi, 1e-6)
-        defines.update({"FT_LOG2_N": c.size, "FT_LOG2_C": _fmt_floats(c)})
+        defines.update({"FT_LOG2_N": c.size, "FT_LOG2_C": c_floats(c)})
     return defines
 
 
@@ -414,7 +410,7 @@ def fast_kernel_defines(model: Model, params: Params, quantity: str, precision: 
     defines["FT_SHARED"] = int(shared)
     if shared:
         x, w = np.polynomial.legendre.leggauss(rule.nodes)
-        defines.update({"FT_Q_M": rule.nodes, "FT_Q_X": _fmt_floats(x), "FT_Q_WT": _fmt_floats(w),
+        defines.update({"FT_Q_M": rule.nodes, "FT_Q_X": c_floats(x), "FT_Q_WT": c_floats(w),
                         "FT_Q_W0": f"{rule.width(n):.9e}f", "FT_Q_G": f"{rule.growth:.9e}f",
                         "FT_K_MAX": rule.slots(n, n_arcs, n_floors)})
     else:

@@ -21,7 +21,7 @@ from fibertab.errors import DeviceError, KernelError
 if TYPE_CHECKING:  # pragma: no cover
     import pyopencl as cl
 
-__all__ = ["DeviceInfo", "Runtime", "QuadratureRule", "kernel_dir", "list_devices", "select_device"]
+__all__ = ["DeviceInfo", "Runtime", "QuadratureRule", "c_floats", "kernel_dir", "list_devices", "select_device"]
 
 #: floats per work item on CPU devices that state no preferred width (PoCL vectorises floatN
 #: arithmetic and built-ins; it prefers 16 on AVX-512 machines)
@@ -139,6 +139,11 @@ def select_device(spec: str | None = None) -> tuple[DeviceInfo, Any]:
     raise DeviceError(f"no OpenCL device matches {spec!r}; the devices are: {choices}")
 
 
+def c_floats(values) -> str:
+    """An OpenCL C initialiser ``{1.000000000e+00f,...}`` of float constants, for a -D option."""
+    return "{" + ",".join(f"{float(v):.9e}f" for v in values) + "}"
+
+
 @dataclass(frozen=True)
 class QuadratureRule:
     """The specular quadrature of the kernels: Gauss–Legendre with ``nodes`` points on each
@@ -161,9 +166,8 @@ class QuadratureRule:
 
     def options(self) -> dict[str, str]:
         x, w = np.polynomial.legendre.leggauss(self.nodes)
-        fmt = lambda v: "{" + ",".join(f"{t:.9e}f" for t in v) + "}"  # noqa: E731
-        return {"FT_GL_N": str(self.nodes), "FT_GL_X": fmt(x), "FT_GL_W": fmt(w),
-                "FT_N_BREAKS": str(len(self.breaks)), "FT_BREAKS": fmt(self.breaks)}
+        return {"FT_GL_N": str(self.nodes), "FT_GL_X": c_floats(x), "FT_GL_W": c_floats(w),
+                "FT_N_BREAKS": str(len(self.breaks)), "FT_BREAKS": c_floats(self.breaks)}
 
 
 class Runtime:
