@@ -31,9 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-import fibertab.tabulate.engine as tb  # the module itself: the benchmark swaps its kernel_defines
-from fibertab.tabulate.opencl import QuadratureRule, Runtime
-from fibertab.tabulate import make_spec, storage_grid, tabulate
+import fibertab.tabulate.direct as direct  # the module itself: the benchmark swaps its kernel_defines
+from fibertab.tabulate import KERNELS, QuadratureRule, fast_kernel_defines, make_spec, storage_grid, tabulate
+from fibertab.tabulate._pages import output_array
+from fibertab.tabulate.fast import _tabulate_fast
+from fibertab.tabulate.opencl import Runtime
 
 # --- what each kernel computes, counted from its source (hast2006, Phong, intensities) --------
 # direct kernel, per cell (ft_entry.h ft_tabulate → hast2006.cl ft_model → fibertab.h)
@@ -157,11 +159,11 @@ def best_of(repeat: int, fn) -> float:
 
 def nodes_per_cell(spec, rt: Runtime) -> float:
     """The quadrature nodes the fast kernel evaluated per computed cell, as it counts them."""
-    tab = tb._tabulate_fast(spec, rt, None, None, True, {"FT_COUNT_NODES": 1})
+    tab = _tabulate_fast(spec, rt, None, None, True, {"FT_COUNT_NODES": 1})
     counts = tab.channels["specular"].astype(np.float64)
     # the nodes the setup placed per triple, for the setup's share of the work
     model = spec.model_obj
-    k_max = int(tb.fast_kernel_defines(model, spec.params, spec.quantity)["FT_K_MAX"])
+    k_max = int(fast_kernel_defines(model, spec.params, spec.quantity)["FT_K_MAX"])
     _NODES_PER_TRIPLE[0] = min(float(counts.max()), k_max)
     return float(counts.mean())
 
@@ -178,12 +180,12 @@ def reference_rate(spec, sample: int, rng: np.random.Generator) -> float:
 
 def plain_inline_direct(spec, rt: Runtime) -> None:
     """The direct kernel built as in fibertab 0.1.0 (helpers not forced inline)."""
-    orig = tb.kernel_defines
-    tb.kernel_defines = lambda *a, **k: {**orig(*a, **k), "FT_PLAIN_INLINE": 1}
+    orig = direct.kernel_defines
+    direct.kernel_defines = lambda *a, **k: {**orig(*a, **k), "FT_PLAIN_INLINE": 1}
     try:
         tabulate(spec, rt, kernel="direct")
     finally:
-        tb.kernel_defines = orig
+        direct.kernel_defines = orig
 
 
 def main() -> None:
@@ -210,7 +212,7 @@ def main() -> None:
     work = []
     for label, spec in grids:
         warm = make_spec("hast2006", spec.params, theta_l=4, phi_l=4, theta_v=4, phi_e=4, heights=2)
-        for k in tb.KERNELS:
+        for k in KERNELS:
             tabulate(warm, rt, kernel=k)
         plain_inline_direct(warm, rt)
         t_fast = best_of(rep, lambda: tabulate(spec, rt, kernel="fast"))
@@ -224,8 +226,8 @@ def main() -> None:
               f"| {r(t_fast) / ref:.0f}x |")
         work.append((label, spec, t_fast, t_direct))
     spec0 = grids[0][1]
-    t_map = best_of(rep, lambda: [tb.output_array(spec0.cells, np.float32) for _ in spec0.channels])
-    outs = [tb.output_array(spec0.cells, np.float32) for _ in spec0.channels]
+    t_map = best_of(rep, lambda: [output_array(spec0.cells, np.float32) for _ in spec0.channels])
+    outs = [output_array(spec0.cells, np.float32) for _ in spec0.channels]
     t_fill = best_of(rep, lambda: [o.fill(0.5) for o in outs])
     print()
     print(f"output floor of the default table ({spec0.cells * 8 / 2**20:.0f} MiB): mapping it (MAP_POPULATE) "

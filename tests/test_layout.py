@@ -107,7 +107,12 @@ def test_the_walk_sees_the_layout():
                  "fibertab.figures.lobes", "fibertab_cli.main"):
         assert name in g
     assert "fibertab.tabulate.engine" in g["fibertab.tabulate"]
-    assert "fibertab.tabulate.opencl" in g["fibertab.tabulate.engine"]
+    # the tabulation path reads top-down: spec → engine → a kernel's host side → OpenCL
+    assert {"fibertab.tabulate.fast", "fibertab.tabulate.direct"} <= g["fibertab.tabulate.engine"]
+    assert "fibertab.tabulate.opencl" in g["fibertab.tabulate.fast"]
+    assert "fibertab.tabulate.opencl" in g["fibertab.tabulate.direct"]
+    assert not {"fibertab.tabulate.engine", "fibertab.tabulate.fast", "fibertab.tabulate.direct"} & (
+        g["fibertab.tabulate.spec"] | g["fibertab.tabulate.opencl"])
     assert "fibertab.loaders.table" in g["fibertab"]  # the lazy fibertab.load
     assert "fibertab_cli.plot_cmd" in g["fibertab_cli.main"]
 
@@ -175,7 +180,7 @@ assert fibertab.load is table.load and fibertab.Table is table.Table
 assert fibertab.gl is gl and fibertab.shading is shading and fibertab.table is table and plot is lobes
 assert fibertab.mitsuba_plugin is mitsuba_plugin and callable(fibertab.mitsuba_plugin.register)
 assert fibertab.get_model('hast2006').name == 'hast2006'
-assert TableSpec.__module__ == 'fibertab.tabulate.engine'
+assert TableSpec.__module__ == 'fibertab.tabulate.spec'
 print('ok')
 """)
     assert out.strip() == "ok"

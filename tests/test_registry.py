@@ -8,7 +8,8 @@ import pytest
 
 from fibertab.errors import UnknownModelError
 from fibertab.models import MODELS, get_model
-from fibertab.tabulate.opencl import QuadratureRule, kernel_dir
+from fibertab.tabulate.build import QuadratureRule
+from fibertab.tabulate.opencl import kernel_dir
 
 REPO = Path(__file__).resolve().parents[1]
 

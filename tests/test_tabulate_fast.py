@@ -233,7 +233,7 @@ def test_unknown_kernel_is_refused(runtime):
 
 def test_pow_polynomials_are_accurate():
     """The fitted log2/exp2 polynomials of the real-exponent powers (kernels/fibertab.h)."""
-    from fibertab.tabulate import _pow_defines
+    from fibertab.tabulate.fast import _pow_defines
 
     def coeffs(text):
         return np.array([float(v.rstrip("f")) for v in text.strip("{}").split(",")])

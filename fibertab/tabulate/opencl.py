@@ -14,14 +14,13 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
-import numpy as np
 
 from fibertab.errors import DeviceError, KernelError
 
 if TYPE_CHECKING:  # pragma: no cover
     import pyopencl as cl
 
-__all__ = ["DeviceInfo", "Runtime", "QuadratureRule", "c_floats", "kernel_dir", "list_devices", "select_device"]
+__all__ = ["DeviceInfo", "Runtime", "c_floats", "kernel_dir", "list_devices", "select_device"]
 
 #: floats per work item on CPU devices that state no preferred width (PoCL vectorises floatN
 #: arithmetic and built-ins; it prefers 16 on AVX-512 machines)
@@ -142,32 +141,6 @@ def select_device(spec: str | None = None) -> tuple[DeviceInfo, Any]:
 def c_floats(values) -> str:
     """An OpenCL C initialiser ``{1.000000000e+00f,...}`` of float constants, for a -D option."""
     return "{" + ",".join(f"{float(v):.9e}f" for v in values) + "}"
-
-
-@dataclass(frozen=True)
-class QuadratureRule:
-    """The specular quadrature of the kernels: Gauss–Legendre with ``nodes`` points on each
-    piece, pieces cut at ``breaks`` lobe widths σ from the peak, then to the end of the support."""
-
-    nodes: int = 6
-    breaks: tuple[float, ...] = (0.0, 1.5, 4.0)
-
-    @classmethod
-    def for_exponent(cls, exponent: float) -> "QuadratureRule":
-        """The cheapest rule that keeps the specular within 1e-5 of the reference for this
-        exponent (tests/test_kernels.py checks each class against the float64 reference):
-        a lobe wider than the visible arcs needs one piece; narrower lobes need pieces at
-        ~2σ, then at 1.5σ and 4σ."""
-        if exponent < 10.0:
-            return cls(8, (0.0,))
-        if exponent < 50.0:
-            return cls(8, (0.0, 2.5))
-        return cls(6, (0.0, 1.5, 4.0))
-
-    def options(self) -> dict[str, str]:
-        x, w = np.polynomial.legendre.leggauss(self.nodes)
-        return {"FT_GL_N": str(self.nodes), "FT_GL_X": c_floats(x), "FT_GL_W": c_floats(w),
-                "FT_N_BREAKS": str(len(self.breaks)), "FT_BREAKS": c_floats(self.breaks)}
 
 
 class Runtime:

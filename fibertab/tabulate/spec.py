@@ -1,0 +1,199 @@
+"""What to tabulate: :class:`TableSpec` and :func:`make_spec` (the axes, quantity and precision
+of a table), its defaults, the mirror symmetries a spec allows, and :class:`Tabulated`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fibertab.axes import (ANGLE_AXES, HEIGHT_AXIS, THETA_INSET, Axis, angle_axis,
+                           chebyshev_axis, height_axis, inset_axis)
+from fibertab.errors import ParameterError
+from fibertab.models import get_model
+from fibertab.models.base import Model, Params, check_height
+
+QUANTITIES = ("intensity", "brdf")
+PRECISIONS = {"float": np.float32, "half": np.float16}
+
+#: the default axes (the adapted sampling): with the default hast2006 export these keep the
+#: interpolation's RMS error, over uniform random points of the whole domain, at ≈ 0.18% of the
+#: peak for the diffuse and ≈ 0.8% for the specular (`fibertab validate`); 35.6 M cells
+DEFAULT_THETA_L = 24
+DEFAULT_PHI_L = 56
+DEFAULT_THETA_V = 18
+DEFAULT_PHI_E = 64
+#: the θ and φ counts of both directions for reciprocal (spec_cos) models
+DEFAULT_RECIPROCAL_THETA = 22
+DEFAULT_RECIPROCAL_PHI = 60
+DEFAULT_HEIGHTS = 23
+#: "adapted": θ axes equally spaced up to 0.001 rad short of the poles (cell centres for BRDF
+#: tables, whose values grow like 1/cos θ_L there), φ axes at Chebyshev points, dense towards
+#: the horizon; "uniform": every angle axis at cell centres. H is sampled at equal nodes either way
+SAMPLINGS = ("adapted", "uniform")
+DEFAULT_SAMPLING = "adapted"
+
+Progress = Callable[[int], None]
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """What to tabulate: a model with its parameters, the axes, the quantity and precision."""
+
+    model: str
+    params: Params
+    axes: tuple[Axis, ...]  # θ_L, φ_L, θ_V, φ_E, then H for 5-D tables
+    quantity: str = "intensity"
+    precision: str = "float"
+    #: the fixed H of a 4-D hast2006 table
+    fixed_height: float | None = None
+    channels: tuple[str, ...] = field(default=("diffuse", "specular"))
+
+    def __post_init__(self) -> None:
+        model = get_model(self.model)
+        if not isinstance(self.params, model.params_type):
+            raise ParameterError(f"{self.model} takes {model.params_type.__name__} parameters")
+        if self.quantity not in QUANTITIES:
+            raise ParameterError(f"unknown quantity {self.quantity!r}; choose one of: {', '.join(QUANTITIES)}")
+        if self.precision not in PRECISIONS:
+            raise ParameterError(f"unknown precision {self.precision!r}; choose one of: {', '.join(PRECISIONS)}")
+        names = tuple(a.name for a in self.axes)
+        expected = ANGLE_AXES + ((HEIGHT_AXIS,) if model.has_height and self.fixed_height is None else ())
+        if names != expected:
+            raise ParameterError(f"a {self.model} table has the axes {expected}; got {names}")
+        if self.fixed_height is not None:
+            if not model.has_height:
+                raise ParameterError(f"model {self.model} has no topology height H to fix")
+            object.__setattr__(self, "fixed_height", check_height(self.fixed_height))
+
+    @property
+    def model_obj(self) -> Model:
+        return get_model(self.model)
+
+    def axis(self, name: str) -> Axis:
+        for a in self.axes:
+            if a.name == name:
+                return a
+        raise KeyError(name)
+
+    @property
+    def has_height_axis(self) -> bool:
+        return any(a.name == HEIGHT_AXIS for a in self.axes)
+
+    @property
+    def heights(self) -> NDArray[np.float64]:
+        """The H of each height slice (one slice for 4-D tables)."""
+        if self.has_height_axis:
+            return self.axis(HEIGHT_AXIS).samples
+        return np.array([self.fixed_height if self.fixed_height is not None else 0.0])
+
+    @property
+    def storage_shape(self) -> tuple[int, int, int, int, int]:
+        """(n_H, n_θL, n_θV, n_φL, n_φE): the cells in the order they are stored."""
+        return (self.heights.size, self.axis("theta_l").count, self.axis("theta_v").count,
+                self.axis("phi_l").count, self.axis("phi_e").count)
+
+    @property
+    def cells(self) -> int:
+        return math.prod(self.storage_shape)
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        """(height, width) of the EXR image: rows (H, θ_L, θ_V), columns (φ_L, φ_E)."""
+        nh, ntl, ntv, npl, npe = self.storage_shape
+        return nh * ntl * ntv, npl * npe
+
+    @property
+    def folded(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.axes if a.folded)
+
+    @property
+    def dtype(self) -> type:
+        return PRECISIONS[self.precision]
+
+
+def make_spec(
+    model: str = "hast2006", params: Params | dict | None = None, *,
+    theta_l: int | None = None, phi_l: int | None = None,
+    theta_v: int | None = None, phi_e: int | None = None,
+    heights: int | None = None, height: float | None = None,
+    quantity: str = "intensity", precision: str = "float", fold: bool = False,
+    sampling: str = DEFAULT_SAMPLING,
+) -> TableSpec:
+    """A :class:`TableSpec`; resolutions left out take the ``DEFAULT_*`` values.
+
+    ``sampling`` places the angle samples (see :data:`SAMPLINGS` and :mod:`fibertab.axes`); H
+    gets ``heights`` equal nodes of [0, √3]. ``height`` fixes H (a 4-D table); ``fold`` stores
+    only θ_L ≥ 0 and φ_L ≥ 0 (MODEL.md §8.1), which needs even θ_L and φ_L resolutions.
+    """
+    m = get_model(model)
+    if params is None:
+        params = m.params_type()
+    elif isinstance(params, dict):
+        params = m.params_type.from_mapping(params, model)
+    if sampling not in SAMPLINGS:
+        raise ParameterError(f"unknown sampling {sampling!r}; choose one of: {', '.join(SAMPLINGS)}")
+    # a reciprocal model (spec_cos) gets the same default axes for L and V, so that the table
+    # keeps f(L, V) = f(V, L) between its samples too
+    reciprocal = bool(getattr(params, "spec_cos", False))
+    n_tl = (DEFAULT_RECIPROCAL_THETA if reciprocal else DEFAULT_THETA_L) if theta_l is None else theta_l
+    n_pl = (DEFAULT_RECIPROCAL_PHI if reciprocal else DEFAULT_PHI_L) if phi_l is None else phi_l
+    n_tv = (DEFAULT_RECIPROCAL_THETA if reciprocal else DEFAULT_THETA_V) if theta_v is None else theta_v
+    n_pe = (DEFAULT_RECIPROCAL_PHI if reciprocal else DEFAULT_PHI_E) if phi_e is None else phi_e
+
+    def theta(name: str, n: int, folded: bool = False) -> Axis:
+        if sampling == "uniform" or quantity == "brdf":
+            return angle_axis(name, n, folded)
+        return inset_axis(name, n, THETA_INSET, folded)
+
+    phi = angle_axis if sampling == "uniform" else chebyshev_axis
+    axes = [theta("theta_l", n_tl, folded=fold), phi("phi_l", n_pl, folded=fold),
+            theta("theta_v", n_tv), phi("phi_e", n_pe)]
+    if m.has_height and height is None:
+        axes.append(height_axis(DEFAULT_HEIGHTS if heights is None else heights))
+    return TableSpec(model, params, tuple(axes), quantity, precision, height)
+
+
+@dataclass
+class Tabulated:
+    """The two channels of a tabulated spec, each an image in storage order (rows × columns)."""
+
+    spec: TableSpec
+    channels: dict[str, NDArray]
+    device: str
+
+
+def _symmetric(axis: Axis) -> bool:
+    s = axis.samples
+    return bool(np.allclose(s, -s[::-1], rtol=0, atol=1e-12))
+
+
+def can_mirror(spec: TableSpec) -> bool:
+    """Whether the mirror symmetries of MODEL.md §8.1 let the kernel compute only θ_L > 0, φ_L > 0."""
+    if spec.folded:
+        return False  # a folded table stores just that quarter already
+    names = ("theta_l", "phi_l", "theta_v", "phi_e")
+    return (spec.axis("theta_l").count % 2 == 0 and spec.axis("phi_l").count % 2 == 0
+            and all(_symmetric(spec.axis(n)) for n in names))
+
+
+def quarter_spec(spec: TableSpec) -> TableSpec:
+    """The fundamental domain θ_L > 0, φ_L > 0 of a mirrorable spec, as a folded spec."""
+    axes = list(spec.axes)
+    for k, a in enumerate(axes):
+        if a.name in ("theta_l", "phi_l"):
+            axes[k] = Axis(a.name, a.samples[a.count // 2:], a.sampling, a.domain, True)
+    return TableSpec(spec.model, spec.params, tuple(axes), spec.quantity, spec.precision,
+                     spec.fixed_height, spec.channels)
+
+
+def storage_grid(spec: TableSpec) -> tuple[NDArray[np.float64], ...]:
+    """(θ_L, φ_L, θ_V, φ_E, H) of every cell, each shaped like the storage array."""
+    h = spec.heights
+    tl, tv = spec.axis("theta_l").samples, spec.axis("theta_v").samples
+    pl, pe = spec.axis("phi_l").samples, spec.axis("phi_e").samples
+    H, TL, TV, PL, PE = np.meshgrid(h, tl, tv, pl, pe, indexing="ij")
+    return TL, PL, TV, PE, H
