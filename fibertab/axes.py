@@ -35,13 +35,16 @@ STORAGE_ORDER = (HEIGHT_AXIS, "theta_l", "theta_v", "phi_l", "phi_e")
 ROW_AXES = (HEIGHT_AXIS, "theta_l", "theta_v")
 COLUMN_AXES = ("phi_l", "phi_e")
 
-SYMBOLS = {"theta_l": "θ_L", "phi_l": "φ_L", "theta_v": "θ_V", "phi_e": "φ_E", "H": "H"}
+#: the specular factor's variable of a factored table (docs/FORMAT.md §13)
+R_AXIS = "r"
+SYMBOLS = {"theta_l": "θ_L", "phi_l": "φ_L", "theta_v": "θ_V", "phi_e": "φ_E", "H": "H", "r": "r"}
 DESCRIPTIONS = {
     "theta_l": "light inclination out of the fibre's normal plane, asin(L·T)",
     "phi_l": "light azimuth around the fibre from N towards B, atan2(L·B, L·N)",
     "theta_v": "view inclination out of the fibre's normal plane, asin(V·T)",
     "phi_e": "view azimuth around the fibre from N towards B, atan2(V·B, V·N)",
     "H": "climbing height of the neighbouring fibres, in fibre radii (H = 2 sin β)",
+    "r": "r = 2 cos θ_L cos θ_V / cos(θ_L + θ_V) ≥ 0, the variable of the specular factor G",
 }
 
 MIN_SAMPLES = 2
@@ -66,6 +69,8 @@ class Axis:
 
     @property
     def unit(self) -> str:
+        if self.name == R_AXIS:
+            return "1"
         return "rad" if self.name in ANGLE_AXES else "fibre_radius"
 
     @property
@@ -148,6 +153,60 @@ def height_axis(n: int) -> Axis:
     """n nodes of [0, √3], both ends included (H = 0 and H = √3 are the same topology)."""
     n = _count(HEIGHT_AXIS, n)
     return Axis(HEIGHT_AXIS, np.linspace(0.0, SQRT3, n), "nodes", (0.0, SQRT3))
+
+
+def sqrt_axis(name: str, n: int, top: float) -> Axis:
+    """n samples r_i = top · (i / (n − 1))² of [0, top]: equally spaced in √r (the r axis of a
+    factored table, docs/FORMAT.md §13)."""
+    n = _count(name, n)
+    if not (math.isfinite(top) and top > 0.0):
+        raise ParameterError(f"the largest sample of axis {name} must be a positive number; got {top}")
+    t = np.arange(n) / (n - 1)
+    return Axis(name, top * t * t, "sqrt_nodes", (0.0, math.inf))
+
+
+#: the samplings whose samples are equally spaced in a closed-form warp w(x), so that a lookup
+#: finds its cell without a search: u = (n − 1)·(w(x) − w(s_0)) / (w(s_{n−1}) − w(s_0))
+#: (docs/FORMAT.md §13.3); the φ axes' Chebyshev points are equally spaced in acos(−2φ/π)
+WARPS = {
+    "cell_centres": "x",
+    "inset_nodes": "x",
+    "nodes": "x",
+    "chebyshev": "acos(-2x/pi)",
+    "sqrt_nodes": "sqrt(x)",
+}
+
+
+def warp(sampling: str, x: NDArray[np.float64] | float) -> NDArray[np.float64]:
+    """w(x) of a sampling in :data:`WARPS` (arguments beyond its domain are clamped into it)."""
+    x = np.asarray(x, dtype=np.float64)
+    if sampling == "chebyshev":
+        return np.arccos(np.clip(-x / (0.5 * math.pi), -1.0, 1.0))
+    if sampling == "sqrt_nodes":
+        return np.sqrt(np.maximum(x, 0.0))
+    if sampling in WARPS:
+        return x
+    raise ParameterError(f"unknown sampling {sampling!r}; the index maps know: {', '.join(WARPS)}")
+
+
+def index_coordinate(axis: Axis, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The continuous sample index u ∈ [0, n − 1] of x on ``axis`` (clamped), from the closed
+    form of its sampling (no search); u = i exactly at sample i up to rounding."""
+    s = axis.samples
+    w0, w1 = (float(v) for v in warp(axis.sampling, np.array([s[0], s[-1]])))
+    u = (warp(axis.sampling, x) - w0) * ((s.size - 1) / (w1 - w0))
+    return np.clip(u, 0.0, s.size - 1.0)
+
+
+def evenly_warped(axis: Axis, rtol: float = 1e-9) -> bool:
+    """Whether the samples are equally spaced in their sampling's warp (what index maps assume)."""
+    if axis.sampling not in WARPS or axis.count < 2:
+        return False
+    w = warp(axis.sampling, axis.samples)
+    step = (w[-1] - w[0]) / (axis.count - 1)
+    if not step > 0.0:
+        return False
+    return bool(np.all(np.abs(w - (w[0] + step * np.arange(axis.count))) <= rtol * max(1.0, abs(w[-1]))))
 
 
 def locate(samples: NDArray[np.float64], x: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.float64]]:

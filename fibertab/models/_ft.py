@@ -279,3 +279,50 @@ def integrate_profile(
         S += s0 * length
     den = period * np.cos(d.phi_e)
     return d.rho_l * J / den, S / den
+
+
+def integrate_factors(
+    phi_l: Array, phi_e: Array, r: Array, arcs: Sequence[Arc], floors: Sequence[Floor],
+    period: Array, exponent: float, spec_cos: bool,
+) -> tuple[Array, Array]:
+    """The θ-free factors (D, G) of a profile's Phong model (docs/MODEL.md §3.5, MODEL.md §8.5).
+
+    D = J / (P cos φ_E), so that I_d = cos θ_L · D, and
+    G(r) = Σ ∫_{𝒱∩𝓛} max(0, 1 − r sin²(φ − φ*))^n cos(φ − φ_E) [cos(φ − φ_L)] dφ / (P cos φ_E),
+    so that I_s = c^n · G(r) [· cos θ_L with ``spec_cos``] for c = cos(θ_L + θ_V) > 0 and
+    r = 2 cos θ_L cos θ_V / c. The lobe is the reference's Phong lobe with x₀ = 0 and 2A = r,
+    integrated with the same composite rule; the floor (normal N) is the node φ = 0.
+    """
+    phi_l, phi_e, r = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (phi_l, phi_e, r)))
+    shape = phi_l.shape
+    phi_l, phi_e, r = (x.ravel() for x in (phi_l, phi_e, r))
+    period = np.broadcast_to(np.asarray(period, dtype=np.float64), shape).ravel()
+    zero = np.zeros_like(phi_l)
+    d = Dirs(zero, phi_l, zero, phi_e)  # θ = 0: ρ_L = 1, so spec_cos' factor is cos(φ − φ_L) alone
+    n = float(exponent)
+    amp = 0.5 * r
+    with np.errstate(divide="ignore", invalid="ignore"):
+        half = np.where(r > 1.0, np.arcsin(np.sqrt(np.clip(1.0 / r, 0.0, 1.0))), HALF_PI)
+        sigma = np.sqrt(1.0 / (2.0 * n * r)) if n > 0 else np.full_like(r, WIDE)
+    sigma = np.where(np.isfinite(sigma) & (sigma > 0.0), np.minimum(sigma, WIDE), WIDE)
+    lobe = Lobe(LOBE_PHONG, n, 0.5 * (phi_l + phi_e), half, sigma, amp, zero)
+    J = np.zeros(phi_l.shape)
+    S = np.zeros(phi_l.shape)
+    for arc in arcs:
+        av, bv = ft_visible_arc(arc, phi_e)
+        al, bl = ft_visible_arc(arc, phi_l)
+        a, b = np.maximum(av, al), np.minimum(bv, bl)
+        seen = b > a
+        J += np.where(seen, ft_F(b, phi_l, phi_e) - ft_F(a, phi_l, phi_e), 0.0)
+        S += np.where(seen, ft_spec_integral(lobe, a, b, d, spec_cos), 0.0)
+    for floor in floors:
+        av, bv = ft_visible_floor(floor, phi_e)
+        al, bl = ft_visible_floor(floor, phi_l)
+        length = np.maximum(0.0, np.minimum(bv, bl) - np.maximum(av, al))
+        J += np.cos(phi_l) * np.cos(phi_e) * length
+        s0 = lobe(zero) * np.cos(phi_e)
+        if spec_cos:
+            s0 = s0 * np.cos(phi_l)
+        S += s0 * length
+    den = period * np.cos(phi_e)
+    return (J / den).reshape(shape), (S / den).reshape(shape)

@@ -55,6 +55,15 @@ class Banks1994(Model):
         i_s = np.where(pos, np.power(np.where(pos, base, 1.0), params.exponent), 0.0)
         return i_d, i_s
 
+    def factors(self, phi_l: Array, phi_e: Array, H: Array, r: Array, params: Params) -> tuple[Array, Array]:
+        # (2.1), (2.2): I_d = ρ_L^p and I_s = max(0, c)^n, nothing depends on (φ_L, φ_E, r)
+        shape = np.broadcast_shapes(*(np.shape(x) for x in (phi_l, phi_e, H, r)))
+        return np.ones(shape), np.ones(shape)
+
+    def factor_powers(self, params: Params) -> tuple[float, float]:
+        assert isinstance(params, Banks1994Params)
+        return params.compensation, 0.0
+
     def kernel_options(self, params: Params) -> dict[str, int]:
         return {}
 

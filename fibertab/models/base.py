@@ -96,6 +96,17 @@ class Model:
         """(I_d, I_s), the cosine-weighted diffuse and specular values (MODEL.md §7)."""
         raise NotImplementedError
 
+    def factors(self, phi_l: ArrayLike, phi_e: ArrayLike, H: ArrayLike, r: ArrayLike,
+                params: Params) -> tuple[Array, Array]:
+        """The θ-free factors (D, G) of a factored table (docs/MODEL.md §3.5, MODEL.md §8.5),
+        float64: I_d = cos^a θ_L · D and, for c = cos(θ_L + θ_V) > 0 and r = 2 cos θ_L cos θ_V / c,
+        I_s = c^n cos^b θ_L · G(r) (a, b: :meth:`factor_powers`)."""
+        raise ParameterError(f"model {self.name} has no factored form")
+
+    def factor_powers(self, params: Params) -> tuple[float, float]:
+        """(a, b): the powers of cos θ_L in I_d = cos^a θ_L · D and I_s = c^n cos^b θ_L · G."""
+        return 1.0, float(bool(getattr(params, "spec_cos", False)))
+
     def kernel_options(self, params: Params) -> dict[str, int]:
         """Compile-time ``-D`` options of the kernel."""
         lobe = getattr(params, "lobe", "phong")

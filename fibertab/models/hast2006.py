@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fibertab.models._ft import HALF_PI, Arc, Dirs, integrate_profile
+from fibertab.models._ft import HALF_PI, Arc, Dirs, integrate_factors, integrate_profile
 from fibertab.models.base import SQRT3, Array, IntegratingParams, Model, Params
 
 
@@ -53,6 +53,15 @@ class Hast2006(Model):
         assert isinstance(params, Hast2006Params)
         arcs, period = profile(H)
         return integrate_profile(d, arcs, [], period, params.lobe, params.exponent, params.spec_cos)
+
+    def factors(self, phi_l: Array, phi_e: Array, H: Array, r: Array, params: Params) -> tuple[Array, Array]:
+        assert isinstance(params, Hast2006Params)
+        phi_l, phi_e, H, r = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in (phi_l, phi_e, H, r)))
+        shape = H.shape
+        phi_l, phi_e, H, r = (x.ravel() for x in (phi_l, phi_e, H, r))
+        arcs, period = profile(H)
+        D, G = integrate_factors(phi_l, phi_e, r, arcs, [], period, params.exponent, params.spec_cos)
+        return D.reshape(shape), G.reshape(shape)
 
     def kernel_args(self, params: Params) -> tuple[float, float, float]:
         assert isinstance(params, Hast2006Params)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fibertab.errors import ParameterError
-from fibertab.models._ft import Arc, Dirs, Floor, integrate_profile
+from fibertab.models._ft import Arc, Dirs, Floor, integrate_factors, integrate_profile
 from fibertab.models.base import Array, IntegratingParams, Model, Params
 
 
@@ -68,6 +68,12 @@ class Poulin1990(Model):
         arcs, floors = profile(params.d, params.h)
         return integrate_profile(d, arcs, floors, np.float64(params.d),
                                  params.lobe, params.exponent, params.spec_cos)
+
+    def factors(self, phi_l: Array, phi_e: Array, H: Array, r: Array, params: Params) -> tuple[Array, Array]:
+        assert isinstance(params, Poulin1990Params)
+        arcs, floors = profile(params.d, params.h)
+        return integrate_factors(phi_l, phi_e, r, arcs, floors, np.float64(params.d),
+                                 params.exponent, params.spec_cos)
 
     def kernel_args(self, params: Params) -> tuple[float, float, float]:
         assert isinstance(params, Poulin1990Params)
