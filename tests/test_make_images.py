@@ -18,6 +18,7 @@ import pytest
 pytest.importorskip("pyvista")
 Image = pytest.importorskip("PIL.Image")
 
+from fibertab.figures import figure as fig  # noqa: E402
 from fibertab.figures import render as rd  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,23 +52,23 @@ def small_images(tmp_path_factory):
 
 def _difference_rows_are_coloured(img, panel, rows=4):
     w, h = panel
-    for k in range(len(rd.DIFFERENCES)):
+    for k in range(len(fig.DIFFERENCES)):
         for j in range(2):
-            x, y = rd.panel_origin(rows + k, j, panel)
+            x, y = fig.panel_origin(rows + k, j, panel)
             tile = img[y:y + h, x:x + w]
             red = (tile[..., 0] - tile[..., 2] > 40).mean()
             blue = (tile[..., 2] - tile[..., 0] > 40).mean()
             assert red + blue > 0.005, (k, j)
-            assert (np.abs(tile - rd.DIFFERENCE_BACKGROUND).max(axis=-1) == 0).mean() > 0.1  # off the torus
+            assert (np.abs(tile - fig.DIFFERENCE_BACKGROUND).max(axis=-1) == 0).mean() > 0.1  # off the torus
 
 
 def test_the_small_torus_figure_has_its_rows_below_white_and_its_difference_rows(small_images):
     img = small_images["torus.png"]
     panel = (96, 80)
-    assert img.shape[1::-1] == rd.figure_size(panel, 4, 2)
+    assert img.shape[1::-1] == fig.figure_size(panel, 4, 2)
     for i in range(4):
         for j in range(2):
-            x, y = rd.panel_origin(i, j, panel)
+            x, y = fig.panel_origin(i, j, panel)
             tile = img[y:y + 80, x:x + 96]
             assert 120 < tile.max() < 255
     _difference_rows_are_coloured(img, panel)
@@ -89,5 +90,5 @@ def test_the_committed_images_are_what_the_readme_commands_make():
     assert size and lobe.size == (int(size.group(1)), int(size.group(2)))
     torus = np.asarray(Image.open(ROOT / "docs" / "images" / "torus.png").convert("RGB")).astype(np.int16)
     panel = (rd.Settings().width, rd.Settings().height)
-    assert torus.shape[1::-1] == rd.figure_size(panel, 4, 2)
+    assert torus.shape[1::-1] == fig.figure_size(panel, 4, 2)
     _difference_rows_are_coloured(torus, panel)

@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from fibertab import get_model
+from fibertab.figures import figure as fig
 from fibertab.figures import render as rd
+from fibertab.io import image
+from fibertab.topology import TORUS_RADIUS_RATIO
 from fibertab.errors import FibertabError, ParameterError
 from fibertab.frame import angles, direction
 from fibertab.loaders.table import from_tabulated
@@ -207,7 +210,7 @@ def test_exr_holds_the_linear_grid(result, tmp_path):
     import OpenEXR
 
     grid = result.grid()
-    path = rd.write_exr(tmp_path / "grid.exr", grid, attributes=rd.exr_attributes(result, {"x": "y"}))
+    path = image.write_exr(tmp_path / "grid.exr", grid, attributes=rd.exr_attributes(result, {"x": "y"}))
     f = OpenEXR.File(str(path), separate_channels=True)
     ch = f.channels()
     assert sorted(ch) == ["B", "G", "R"]
@@ -223,23 +226,23 @@ def test_exr_holds_the_linear_grid(result, tmp_path):
     img.close()
     np.testing.assert_array_equal(pixels, grid.astype(np.float32))
     with pytest.raises(FibertabError, match="exists"):
-        rd.write_exr(path, grid)
+        image.write_exr(path, grid)
     with pytest.raises(ParameterError):
-        rd.write_exr(tmp_path / "bad.exr", grid[..., :2])
+        image.write_exr(tmp_path / "bad.exr", grid[..., :2])
 
 
 def test_png_figure_shows_the_panels_and_labels(result, tmp_path):
     from PIL import Image
 
-    fig = rd.figure(result, row_notes={"banks1994": "n = 20"})
-    path = rd.write_png(tmp_path / "fig.png", fig)
+    picture = fig.figure(result, row_notes={"banks1994": "n = 20"})
+    path = image.write_png(tmp_path / "fig.png", picture)
     img = np.asarray(Image.open(path).convert("RGB"))
     assert img.shape[0] > 4 * 104 and img.shape[1] > 2 * 128
     # every panel is in the figure as its sRGB encoding
     for i in range(4):
         for j in range(2):
-            x, y = rd.panel_origin(i, j, (128, 104))
-            np.testing.assert_array_equal(img[y:y + 104, x:x + 128], rd.to_srgb8(result.image[i, j], rd.figure_exposure(result)))
+            x, y = fig.panel_origin(i, j, (128, 104))
+            np.testing.assert_array_equal(img[y:y + 104, x:x + 128], fig.to_srgb8(result.image[i, j], fig.figure_exposure(result)))
     # labels: dark text in the left margin, next to each row
     margin = img[:, :150].min(axis=-1)
     assert (margin < 100).sum() > 200
@@ -249,17 +252,17 @@ def test_png_figure_shows_the_panels_and_labels(result, tmp_path):
 
 
 def _figure_pixels(result):
-    return np.asarray(rd.figure(result).convert("RGB")).astype(np.int16)
+    return np.asarray(fig.figure(result).convert("RGB")).astype(np.int16)
 
 
 def test_one_exposure_keeps_every_row_below_white(result):
     img = _figure_pixels(result)
-    e = rd.figure_exposure(result)
+    e = fig.figure_exposure(result)
     covered = result.scene.hits.mask.any(axis=-1)
-    assert e * result.image[:, :, covered].max() == pytest.approx(rd.AUTO_WHITE)
+    assert e * result.image[:, :, covered].max() == pytest.approx(fig.AUTO_WHITE)
     for i in range(4):
         for j in range(2):
-            x, y = rd.panel_origin(i, j, (128, 104))
+            x, y = fig.panel_origin(i, j, (128, 104))
             panel = img[y:y + 104, x:x + 128]
             assert panel.max() < 255, result.rows[i].key  # no row is blown out, Banks' included
             assert panel.max() > 110  # and each shows its highlight (k_d/π diffuse: darker than before)
@@ -269,12 +272,12 @@ def test_the_difference_rows_show_where_varying_topology_and_the_map_differ(resu
     img = _figure_pixels(result)
     nr = len(result.rows)
     covered = scene.hits.mask.any(axis=-1)
-    interior = _interior(covered) & ~rd.wrap_lines(scene)  # the wrap line is dotted over the colours
+    interior = _interior(covered) & ~fig.wrap_lines(scene)  # the wrap line is dotted over the colours
     v = np.abs(_pixels(scene, scene.hits.v))
-    for k, diff in enumerate(rd.DIFFERENCES):
-        delta = rd.difference(result, diff)
+    for k, diff in enumerate(fig.DIFFERENCES):
+        delta = fig.difference(result, diff)
         for j in range(2):
-            x, y = rd.panel_origin(nr + k, j, (128, 104))
+            x, y = fig.panel_origin(nr + k, j, (128, 104))
             panel = img[y:y + 104, x:x + 128]
             off_white = np.abs(panel - 247).max(axis=-1) > 30
             strong = np.abs(delta[j]) > 0.25 * np.abs(delta[:, covered]).max()
@@ -284,26 +287,26 @@ def test_the_difference_rows_show_where_varying_topology_and_the_map_differ(resu
             assert np.all(red[strong & interior & (delta[j] > 0)] > 0)
             assert np.all(red[strong & interior & (delta[j] < 0)] < 0)
             # off the torus: grey
-            assert np.all(panel[~covered] == rd.DIFFERENCE_BACKGROUND)
+            assert np.all(panel[~covered] == fig.DIFFERENCE_BACKGROUND)
     # varying topology equals Poulin–Fournier where the fibres lie flat (the outer equator, H = 0)
-    vt_pf = rd.difference(result, rd.DIFFERENCES[0])
+    vt_pf = fig.difference(result, fig.DIFFERENCES[0])
     flat = interior & (v < 0.15)
     assert flat.any() and np.abs(vt_pf[:, flat]).max() < 0.05 * np.abs(vt_pf[:, covered]).max()
     # the colour bar beside each difference row runs from red (top) to blue (bottom)
-    x, y = rd.panel_origin(nr, 1, (128, 104))
+    x, y = fig.panel_origin(nr, 1, (128, 104))
     bar = img[y + 6:y + 104 - 6, x + 128 + 10 + 7]
     assert bar[0, 0] > bar[0, 2] and bar[-1, 2] > bar[-1, 0]
 
 
 def test_the_wrap_line_is_drawn_where_H_returns_from_sqrt3_to_0(result, scene):
-    (v0,) = rd.wrap_angles()
-    c = (rd.TORUS_RADIUS_RATIO + np.cos(v0)) / (rd.TORUS_RADIUS_RATIO + 1.0)
+    (v0,) = fig.wrap_angles()
+    c = (TORUS_RADIUS_RATIO + np.cos(v0)) / (TORUS_RADIUS_RATIO + 1.0)
     assert c == pytest.approx(0.5)  # the first climb completes where the width per fibre has halved
-    line = rd.wrap_lines(scene)
+    line = fig.wrap_lines(scene)
     v = np.abs(_pixels(scene, scene.hits.v))
     assert line.sum() > 40 and np.all(np.abs(v[line] - v0) < 0.12)
     img = _figure_pixels(result)
-    x, y = rd.panel_origin(len(result.rows), 0, (128, 104))
+    x, y = fig.panel_origin(len(result.rows), 0, (128, 104))
     panel = img[y:y + 104, x:x + 128]
     dark = (panel.max(axis=-1) == 0)
     assert dark[line].mean() > 0.3 and not dark[~line].any()
@@ -319,7 +322,7 @@ def test_the_crease_at_the_wrap_is_the_models_not_the_renderers(scene):
 
     model = get_model("hast2006")
     params = model.params_type()
-    (v0,) = rd.wrap_angles()
+    (v0,) = fig.wrap_angles()
     eps = np.array([-2e-3, -1e-4, 1e-4, 2e-3])
     u = np.full_like(eps, -np.pi / 2 + 0.3)
     v = v0 + eps

@@ -113,7 +113,9 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
     fibertab render -o torus.png --direct         # also report table vs model
     fibertab render -o torus.png --exr torus.exr  # also the linear image
     """
+    from fibertab.figures import figure as fig
     from fibertab.figures import render as rd
+    from fibertab.io import image
     from fibertab.io import exrio
     from fibertab.figures.bumpmap import DEFAULT_SEED, fibrous_map, load_map
     from fibertab.tabulate.opencl import Runtime
@@ -191,15 +193,15 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
             shown = result
         params = {m: t.parameters for m, t in tables.items()}
         notes = rd.row_notes(params, settings, map_name)
-        png = rd.figure(shown, exposure=scale, row_notes=notes)
+        png = fig.figure(shown, exposure=scale, row_notes=notes)
         exr_written = None
         if exr_path is not None:
             attrs = rd.exr_attributes(shown, {r.key: ("direct: " + direct) if direct else sources[r.model]
                                               for r in shown.rows},
                                       {"parameters": params, "map": map_name,
-                                       "exposure_of_png": rd.figure_exposure(shown, scale)})
-            exr_written = rd.write_exr(exr_path, shown.grid(), attributes=attrs, overwrite=force)
-        png_written = rd.write_png(output, png, overwrite=force)
+                                       "exposure_of_png": fig.figure_exposure(shown, scale)})
+            exr_written = image.write_exr(exr_path, shown.grid(), attributes=attrs, overwrite=force)
+        png_written = image.write_png(output, png, overwrite=force)
     except FibertabError as exc:
         phases.close(failed=True)
         raise _fail(exc) from None

@@ -1,3 +1,4 @@
-"""The table files: OpenEXR reading and writing (:mod:`fibertab.io.exrio`, the one module that
-imports OpenEXR, on first use) and their JSON self-description (:mod:`fibertab.io.schema`, the
-keys and checks of docs/FORMAT.md)."""
+"""Files: the table files' OpenEXR reading and writing (:mod:`fibertab.io.exrio`) and their JSON
+self-description (:mod:`fibertab.io.schema`, the keys and checks of docs/FORMAT.md); the figures'
+image files, PNG and linear RGB OpenEXR (:mod:`fibertab.io.image`). OpenEXR and Pillow load on
+first use."""

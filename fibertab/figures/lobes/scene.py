@@ -348,7 +348,7 @@ def screenshot(path: str | os.PathLike[str], table: "str | os.PathLike[str] | Ta
     it is written atomically (a temporary file, then renamed), replacing an existing file only
     with ``overwrite``.
     """
-    from fibertab.figures.render import write_png
+    from fibertab.io.image import write_png
 
     out = Path(path)
     if out.suffix.lower() != ".png":
