@@ -1,4 +1,4 @@
-"""The C++ loader (loaders/cpp/fibertab.hpp) against the Python one: the same lookups to float
+"""The C++ loader (fibertab/loaders/cpp/fibertab.hpp) against the Python one: the same lookups to float
 precision, the same refusals of FORMAT.md §10 with the same messages.
 
 The loader is compiled here with g++ and ``pkg-config OpenEXR`` (Debian: libopenexr-dev,
@@ -23,7 +23,7 @@ from fibertab.tabulate import make_spec, tabulate
 from format_cases import CASES, FORMAT_MD, Source, refusals
 
 ROOT = FORMAT_MD.parents[1]
-HEADER = ROOT / "loaders" / "cpp" / "fibertab.hpp"
+HEADER = ROOT / "fibertab" / "loaders" / "cpp" / "fibertab.hpp"
 HP = 0.5 * np.pi
 
 
@@ -174,7 +174,7 @@ def test_refuses_what_the_python_loader_refuses(rid, probe, source, tmp_path):
 
 
 def test_example_program_builds_and_runs(tables, tmp_path):
-    exe = _compile(ROOT / "loaders" / "cpp" / "example.cpp", tmp_path / "example")
+    exe = _compile(ROOT / "fibertab" / "loaders" / "cpp" / "example.cpp", tmp_path / "example")
     proc = subprocess.run([str(exe), str(tables["5d"]), "25", "40", "-20", "-5", "0.8"], capture_output=True,
                           text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from fibertab.frame import direction
-from fibertab.loaders.shading import hat_weights, sample_linear
+from fibertab.loaders.sampling import sample_linear
+from fibertab.loaders.shading import hat_weights
 from fibertab.loaders.table import from_tabulated, load
 from fibertab.tabulate import make_spec, tabulate
 
@@ -243,7 +244,7 @@ def test_samples_follow_the_lobe(intensity, rng, mode):
 
 def _cosine_angles(rng, n):
     from fibertab.frame import angles
-    from fibertab.loaders.shading import square_to_cosine_hemisphere
+    from fibertab.loaders.sampling import square_to_cosine_hemisphere
 
     return angles(square_to_cosine_hemisphere(rng.random(n), rng.random(n)))
 

@@ -17,8 +17,8 @@ from __future__ import annotations
 import bisect
 import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
@@ -26,7 +26,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from fibertab.axes import ANGLE_AXES, HEIGHT_AXIS, Axis, locate
 from fibertab.errors import CorruptFileError, ParameterError, TableFileError
-from fibertab.frame import angles, direction, tbn_from_tangent_normal, to_fibre_frame
+from fibertab.loaders.interpolate import LOOKUP_BLOCK, _as_pairs, _interpolate, multilinear
+from fibertab.loaders.sampling import Sampling
+from fibertab.frame import angles, tbn_from_tangent_normal, to_fibre_frame
 from fibertab.topology import effective_height
 
 CHANNELS = ("diffuse", "specular")
@@ -35,8 +37,6 @@ CHANNELS = ("diffuse", "specular")
 MAX_LOAD_CELLS = 1 << 28
 #: a 4-D table accepts a lookup's H within this of its fixed height (the 32-bit header mirror is)
 FIXED_HEIGHT_ATOL = 1e-6
-#: lookups are evaluated this many points at a time (bounds the temporaries, keeps them in cache)
-LOOKUP_BLOCK = 1 << 16
 
 
 def storage_to_canonical(image: NDArray, axes: Sequence[Axis]) -> NDArray:
@@ -80,62 +80,8 @@ def unfold(data: NDArray, axes: list[Axis]) -> tuple[NDArray, list[Axis]]:
 _locate = locate  # the name other modules used before
 
 
-def _as_pairs(data: NDArray) -> NDArray:
-    """The cells of ``data[..., 2]`` as one complex number each (diffuse + i·specular), so that
-    one gather fetches both channels."""
-    flat = np.ascontiguousarray(data, dtype=np.float32).reshape(-1, 2)
-    return flat.view(np.complex64)[:, 0]
-
-
-def _interpolate(pairs: NDArray, dims: tuple[int, ...], axes: Sequence[NDArray[np.float64]],
-                 flat: Sequence[NDArray[np.float64]]) -> NDArray[np.complex128]:
-    # the 2^k corners of each point's cell, built axis by axis: flat offsets and weights
-    strides = np.cumprod((1,) + dims[:0:-1])[::-1]
-    offset: list[NDArray[np.intp]] = [np.zeros(flat[0].size, dtype=np.intp)]
-    weight: list[NDArray[np.float64]] = [np.ones(flat[0].size)]
-    for s, x, stride in zip(axes, flat, strides):
-        i, t = locate(s, x)
-        base = i * int(stride)
-        offset = [o + base for o in offset]
-        offset = offset + [o + int(stride) for o in offset]
-        weight = [w * (1.0 - t) for w in weight] + [w * t for w in weight]
-    out = np.zeros(flat[0].size, dtype=np.complex128)
-    for o, w in zip(offset, weight):
-        out += w * pairs[o]
-    return out
-
-
-def multilinear(data: NDArray, axes: Sequence[NDArray[np.float64]], coords: Sequence[ArrayLike]) -> NDArray:
-    """Interpolate ``data[*axes, channel]`` at ``coords`` (one array per axis), clamping.
-
-    Any number of channels; two (the tables' diffuse and specular) take a faster path that
-    gathers both at once.
-    """
-    shape = np.broadcast_shapes(*(np.shape(c) for c in coords))
-    flat = [np.broadcast_to(np.asarray(c, dtype=np.float64), shape).ravel() for c in coords]
-    if len(flat) != data.ndim - 1:
-        raise ParameterError(f"a table with {data.ndim - 1} axes takes {data.ndim - 1} coordinates; got {len(flat)}")
-    dims = data.shape[:-1]
-    n = flat[0].size
-    nch = data.shape[-1]
-    out = np.empty((n, nch), dtype=np.float64)
-    if nch == 2:
-        pairs = _as_pairs(data)
-        for s in range(0, n, LOOKUP_BLOCK):
-            block = _interpolate(pairs, dims, axes, [f[s:s + LOOKUP_BLOCK] for f in flat])
-            out[s:s + LOOKUP_BLOCK, 0] = block.real
-            out[s:s + LOOKUP_BLOCK, 1] = block.imag
-    else:
-        table = np.asarray(data).reshape(-1, nch)
-        for c in range(nch):
-            pairs = table[:, c].astype(np.complex128)
-            for s in range(0, n, LOOKUP_BLOCK):
-                out[s:s + LOOKUP_BLOCK, c] = _interpolate(pairs, dims, axes, [f[s:s + LOOKUP_BLOCK] for f in flat]).real
-    return out.reshape(shape + (nch,))
-
-
 @dataclass(eq=False)  # compared and hashed by identity (the plugin keys its uploads by table)
-class Table:
+class Table(Sampling):
     """A fibertab table in memory, symmetry unfolded.
 
     ``data`` has the shape ``(n_θL, n_φL, n_θV, n_φE[, n_H], 2)``, the last axis holding the
@@ -369,180 +315,6 @@ class Table:
         """The smallest factors :meth:`energy_conserving` applied to (diffuse, specular); (1, 1) if none."""
         s = self.meta.get("energy_scale", {})
         return float(s.get("diffuse", 1.0)), float(s.get("specular", 1.0))
-
-    def sampler(self, mode: str = "radiance") -> Any:
-        """The :class:`~fibertab.loaders.shading.LobeSampler` of the specular lobe for ``mode``, built on
-        first use from the table's data."""
-        from fibertab.loaders.shading import LobeSampler, check_mode
-
-        if check_mode(mode) not in self._samplers:
-            self._samplers[mode] = LobeSampler(self, mode)
-        return self._samplers[mode]
-
-    def scalar_sampler(self, mode: str = "radiance") -> Any:
-        """The :class:`~fibertab.loaders.shading.ScalarSampler` of :meth:`sampler` (one point at a time)."""
-        from fibertab.loaders.shading import ScalarSampler, raw_albedo
-
-        key = "scalar_" + mode
-        if key not in self._samplers:
-            raw_key = "raw_" + mode
-            if raw_key not in self._albedo:
-                self._albedo[raw_key] = raw_albedo(self, mode)
-            self._samplers[key] = ScalarSampler(self.sampler(mode), self._albedo[raw_key])
-        return self._samplers[key]
-
-    def _fixed_one(self, out: Sequence[float], H: float | None) -> list[float]:
-        t = math.asin(min(max(out[0], -1.0), 1.0))
-        p = math.atan2(out[1], out[2])
-        return [t, p] if not self.has_height else [t, p, float(H if H is not None else 0.0)]
-
-    def pdf_one(self, out: Sequence[float], other: Sequence[float], kd: float, ks: float, H: float | None,
-                mode: str = "radiance", strategy: str = "mis") -> float:
-        """:meth:`pdf` for one pair of fibre-frame directions given as floats (k_d, k_s the mean
-        of the colours; H the effective height): the same value, in plain Python."""
-        if not (out[2] > 0.0 and other[2] > 0.0):
-            return 0.0
-        cos = other[2] / math.pi
-        if strategy == "cosine":
-            return cos
-        ss = self.scalar_sampler(mode)
-        corners = ss.corners(self._fixed_one(out, H))
-        alpha = ss.alpha(corners, kd, ks)
-        return alpha * ss.pdf(corners, other) + (1.0 - alpha) * cos if alpha > 0.0 else cos
-
-    def draw_one(self, out: Sequence[float], u: Sequence[float], kd: float, ks: float, H: float | None,
-                 mode: str = "radiance", strategy: str = "mis") -> tuple[tuple[float, float, float], bool]:
-        """:meth:`sample`'s direction for one point (floats), and whether the lobe drew it."""
-        from fibertab.loaders.shading import cosine_hemisphere1
-
-        if strategy != "cosine":
-            ss = self.scalar_sampler(mode)
-            corners = ss.corners(self._fixed_one(out, H))
-            alpha = ss.alpha(corners, kd, ks)
-            if u[0] < alpha:
-                w = ss.sample(corners, u[0] / alpha, u[1], u[2])
-                if w is not None:
-                    return w, True
-        return cosine_hemisphere1(u[1], u[2]), False
-
-    def _fixed(self, out: Any, H: ArrayLike | None, topology: ArrayLike | None, shape: tuple[int, ...]) -> list:
-        t, p = angles(np.broadcast_to(np.asarray(out, dtype=np.float64), shape + (3,)))
-        coords = [t.ravel(), p.ravel()]
-        h = self._heights(H, topology)
-        if h is not None:
-            coords.append(np.broadcast_to(h, shape).ravel())
-        return coords
-
-    def _alpha(self, coords: list, kd: NDArray, ks: NDArray, mode: str, strategy: str = "mis") -> NDArray[np.float64]:
-        from fibertab.loaders.shading import INV_PI, check_strategy, mixture_fraction, raw_albedo
-
-        if check_strategy(strategy) == "cosine":
-            return np.zeros(coords[0].size)
-
-        key = "raw_" + mode
-        if key not in self._albedo:
-            self._albedo[key] = raw_albedo(self, mode)
-        outer = self.sampler(mode).outer_samples
-        a = multilinear(self._albedo[key], outer, coords)
-        return mixture_fraction(kd, ks, a[:, 0] * INV_PI, a[:, 1])
-
-    def _value(self, out: NDArray, other: NDArray, kd: Any, ks: Any, H: Any, topology: Any, mode: str) -> NDArray:
-        if mode == "radiance":
-            return self.shade(other, out, kd, ks, H, topology=topology)
-        # importance transport: f(L = out, V = other)·(N·V)
-        v = self.shade(out, other, kd, ks, H, topology=topology)
-        cos_l = self.clamped_cos_light(out) if self.quantity == "intensity" else out[..., 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(out[..., 2] > 0, other[..., 2] / np.where(out[..., 2] > 0, cos_l, 1.0), 0.0)
-        return v * ratio[..., None]
-
-    def clamped_cos_light(self, light: ArrayLike) -> NDArray[np.float64]:
-        """N·L at the light's angles clamped to the table's outermost samples, at least the true
-        N·L: dividing an intensity by it gives the BRDF, constant (not growing like 1/N·L) where the
-        lookup clamps near the horizon, which keeps the adjoint's albedo that of the samples."""
-        w = np.asarray(light, dtype=np.float64)
-        t, p = angles(w)
-        st, sp = self.axes[0].samples, self.axes[1].samples
-        c = np.cos(np.clip(t, st[0], st[-1])) * np.cos(np.clip(p, sp[0], sp[-1]))
-        return np.maximum(c, w[..., 2])
-
-    @staticmethod
-    def _colours(kd: ArrayLike, ks: ArrayLike, shape: tuple[int, ...]) -> tuple[NDArray, NDArray]:
-        # colours' last axis is the colour channel; a number is one channel
-        kd = np.asarray(kd, dtype=np.float64)
-        ks = np.asarray(ks, dtype=np.float64)
-        kd, ks = (x[None] if x.ndim == 0 else x for x in (kd, ks))
-        c = max(kd.shape[-1], ks.shape[-1])
-        return np.broadcast_to(kd, shape + (c,)), np.broadcast_to(ks, shape + (c,))
-
-    def pdf(self, out: ArrayLike, other: ArrayLike, kd: ArrayLike = 0.5, ks: ArrayLike = 0.5,
-            H: ArrayLike | None = None, *, topology: ArrayLike | None = None, mode: str = "radiance",
-            strategy: str = "mis") -> NDArray:
-        """The solid-angle density [sr⁻¹] with which :meth:`sample` draws ``other`` given ``out``
-        (fibre-frame unit vectors ``[..., 3]``): α·p_lobe + (1 − α)·(N·ω)/π (α = 0 with
-        ``strategy="cosine"``)."""
-        from fibertab.loaders.shading import cosine_pdf
-
-        out = np.asarray(out, dtype=np.float64)
-        other = np.asarray(other, dtype=np.float64)
-        shape = np.broadcast_shapes(out.shape, other.shape)[:-1]
-        n = math.prod(shape)
-        coords = self._fixed(out, H, topology, shape)
-        kd_, ks_ = self._colours(kd, ks, shape)
-        alpha = self._alpha(coords, kd_.reshape(n, -1), ks_.reshape(n, -1), mode, strategy)
-        w = np.broadcast_to(other, shape + (3,)).reshape(-1, 3)
-        t, p = angles(w)
-        lobe = self.sampler(mode).pdf(coords, t, p)
-        pdf = alpha * lobe + (1.0 - alpha) * cosine_pdf(w)
-        up = (w[:, 2] > 0) & (np.broadcast_to(out, shape + (3,)).reshape(-1, 3)[:, 2] > 0)
-        return np.where(up, pdf, 0.0).reshape(shape)
-
-    def _draw(self, out: ArrayLike, u: ArrayLike, kd: ArrayLike, ks: ArrayLike, H: ArrayLike | None,
-              topology: ArrayLike | None, mode: str, strategy: str = "mis") -> tuple[NDArray, NDArray[np.bool_]]:
-        """The drawn directions (flat ``[n, 3]``) and whether each came from the lobe sampler."""
-        from fibertab.loaders.shading import square_to_cosine_hemisphere
-
-        out = np.asarray(out, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        if u.shape[-1:] != (3,):
-            raise ParameterError("sample() takes uniform numbers u[..., 3]")
-        shape = np.broadcast_shapes(out.shape[:-1], u.shape[:-1])
-        n = math.prod(shape)
-        coords = self._fixed(out, H, topology, shape)
-        kd_, ks_ = self._colours(kd, ks, shape)
-        alpha = self._alpha(coords, kd_.reshape(n, -1), ks_.reshape(n, -1), mode, strategy)
-        uu = np.broadcast_to(u, shape + (3,)).reshape(-1, 3)
-        lobe = uu[:, 0] < alpha
-        u0 = np.where(lobe, uu[:, 0] / np.where(alpha > 0, alpha, 1.0), 0.0)
-        t, p, ok = self.sampler(mode).sample(coords, u0, uu[:, 1], uu[:, 2])
-        used = lobe & ok
-        return np.where(used[:, None], direction(t, p), square_to_cosine_hemisphere(uu[:, 1], uu[:, 2])), used
-
-    def sample(self, out: ArrayLike, u: ArrayLike, kd: ArrayLike = 0.5, ks: ArrayLike = 0.5,
-               H: ArrayLike | None = None, *, topology: ArrayLike | None = None,
-               mode: str = "radiance", strategy: str = "mis") -> tuple[NDArray, NDArray, NDArray]:
-        """Importance-sample the other direction for ``out`` (fibre-frame unit vectors ``[..., 3]``:
-        V in ``radiance`` transport, which draws L; L in ``importance`` transport, which draws V)
-        from uniform numbers ``u[..., 3]``.
-
-        One-sample MIS of the specular lobe (:class:`~fibertab.loaders.shading.LobeSampler`) and cosine
-        sampling, chosen with probability α = k_s·a_s / (k_d·a_d + k_s·a_s) from the channels'
-        albedos (``strategy="cosine"``: cosine sampling only, the strategy before tables had a
-        sampler). Returns ``(direction [..., 3], pdf [...], weight [..., C])`` with
-        weight = f_r·(N·ω_drawn) / pdf (0 where nothing can be drawn: ``out`` below the surface).
-        """
-        out = np.asarray(out, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        shape = np.broadcast_shapes(out.shape[:-1], u.shape[:-1])
-        w, _ = self._draw(out, u, kd, ks, H, topology, mode, strategy)
-        w = w.reshape(shape + (3,))
-        o = np.broadcast_to(out, shape + (3,))
-        kd_, ks_ = self._colours(kd, ks, shape)
-        pdf = self.pdf(o, w, kd_, ks_, H, topology=topology, mode=mode, strategy=strategy)
-        value = self._value(o, w, kd_, ks_, H, topology, mode)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            weight = np.where((pdf > 0)[..., None], value / np.where(pdf > 0, pdf, 1.0)[..., None], 0.0)
-        return w, pdf, weight
 
 
 def _as_angles(w: Any) -> tuple[tuple[NDArray, NDArray], NDArray[np.bool_]]:

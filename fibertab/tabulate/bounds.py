@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fibertab.frame import angles
+from fibertab.loaders.interpolate import multilinear
 
 Array = NDArray[np.float64]
 
@@ -72,8 +73,6 @@ def interpolation_error(table: Any, light: Array, view: Array, H: Array | None =
 
     ``errors`` is :func:`error_table` of ``table`` (computed if not given).
     """
-    from fibertab.loaders.table import multilinear
-
     errors = error_table(table) if errors is None else errors
     tl, pl = angles(light)
     tv, pe = angles(view)

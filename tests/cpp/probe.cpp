@@ -1,4 +1,4 @@
-// probe.cpp: the C++ loader (loaders/cpp/fibertab.hpp) driven by tests/test_cpp_loader.py.
+// probe.cpp: the C++ loader (fibertab/loaders/cpp/fibertab.hpp) driven by tests/test_cpp_loader.py.
 //
 //     probe check FILE [MAX_CELLS]   prints "ok", or "KIND<TAB>message" and exits 3
 //     probe lookup FILE < queries    one answer line per query line:
