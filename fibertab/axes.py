@@ -162,7 +162,7 @@ def sqrt_axis(name: str, n: int, top: float) -> Axis:
     if not (math.isfinite(top) and top > 0.0):
         raise ParameterError(f"the largest sample of axis {name} must be a positive number; got {top}")
     t = np.arange(n) / (n - 1)
-    return Axis(name, top * t * t, "sqrt_nodes", (0.0, math.inf))
+    return Axis(name, top * t * t, "sqrt_nodes", (0.0, float(top)))
 
 
 #: the samplings whose samples are equally spaced in a closed-form warp w(x), so that a lookup

@@ -296,7 +296,7 @@ CASES: dict[str, Callable[[Source, Path], tuple[Path, int | None]]] = {
     "R14": _raw("[1, 2, 3]"),
     "R15": edit(_set("format", value="fibretab")),
     "R16": edit(_set("format_version", value="1")),
-    "R17": edit(_set("format_version", value=2)),
+    "R17": edit(_set("format_version", value=3)),
     "R18": edit(_set("pixel_type", delete=True)),
     "R19": edit(_set("model", "parameters", value=[])),
     "R20": edit(_set("quantity", value="radiance")),

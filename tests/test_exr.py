@@ -112,8 +112,8 @@ def _rewrite(small_table_path, tmp_path, doc=None, raw=None, channels=None):
 
 def test_refuses_unknown_format_version(small_table_path, tmp_path):
     doc = _doc_of(small_table_path)
-    doc["format_version"] = 2
-    with pytest.raises(FormatVersionError, match="version 2.*upgrade"):
+    doc["format_version"] = 3
+    with pytest.raises(FormatVersionError, match="version 3, but this fibertab reads versions 1 to 2 only; upgrade"):
         exrio.read_table(_rewrite(small_table_path, tmp_path, doc))
 
 

@@ -163,6 +163,52 @@ def write_table(path: str | os.PathLike[str], tab: Any, *, overwrite: bool = Fal
     return path
 
 
+def factored_header(spec: Any, device: str, compression: str = "zip") -> dict[str, Any]:
+    """The EXR header of a factored table (docs/FORMAT.md §13): its JSON document and typed mirrors."""
+    from fibertab.io.factored_schema import build_factored
+
+    OpenEXR = _openexr()
+    if compression not in COMPRESSIONS:
+        raise TableFileError(f"unknown compression {compression!r}; choose one of: {', '.join(COMPRESSIONS)}")
+    doc = build_factored(spec, device, __version__)
+    comp = {"zip": OpenEXR.ZIP_COMPRESSION, "none": OpenEXR.NO_COMPRESSION,
+            "piz": OpenEXR.PIZ_COMPRESSION}[compression]
+    header = {"compression": comp, "type": OpenEXR.scanlineimage, JSON_ATTRIBUTE: dumps(doc)}
+    attrs = typed_attributes({**doc, "symmetry": {"folded": []}})
+    attrs["fibertab:kind"] = "factored"
+    attrs["comments"] = (f"fibertab factored table of {doc['model']['name']} ({doc['quantity']}); "
+                         f"axes {attrs['fibertab:axes']} = {attrs['fibertab:shape']}, planes D and Ghat(r); "
+                         "the JSON attribute 'fibertab' describes it fully (docs/FORMAT.md §13)")
+    header.update(attrs)
+    return header
+
+
+def write_factored(path: str | os.PathLike[str], tab: Any, *, overwrite: bool = False,
+                   compression: str = "zip") -> Path:
+    """Write a :class:`~fibertab.tabulate.factored.FactoredTabulated` table to ``path`` atomically:
+    one channel ``factors``, rows (H, φ_L), columns (plane, φ_E)."""
+    OpenEXR = _openexr()
+    path = check_writable(path, overwrite)
+    spec = tab.spec
+    header = factored_header(spec, tab.device, compression)
+    img = np.ascontiguousarray(tab.values, dtype=spec.dtype).reshape(spec.image_shape)
+    if not np.isfinite(img).all():
+        raise TableFileError(f"writing '{path}': the factors hold non-finite values")
+    with atomic_path(path, overwrite) as tmp:
+        try:
+            OpenEXR.File(header, {"factors": img}).write(str(tmp))
+        except Exception as exc:  # OpenEXR's own errors are plain RuntimeErrors
+            raise TableFileError(f"writing '{path}' failed: {exc}") from None
+    return path
+
+
+def write_any(path: str | os.PathLike[str], tab: Any, *, overwrite: bool = False, compression: str = "zip") -> Path:
+    """:func:`write_table` or :func:`write_factored`, by the kind of ``tab``'s spec."""
+    if getattr(tab.spec, "kind", "dense") == "factored":
+        return write_factored(path, tab, overwrite=overwrite, compression=compression)
+    return write_table(path, tab, overwrite=overwrite, compression=compression)
+
+
 def _scanline_header(header: dict[str, Any], spec: Any) -> dict[str, Any]:
     """:func:`table_header` in the form of OpenEXR's scanline-by-scanline writer (``OutputFile``):
     bytes for strings and Imath types; the file it writes is byte for byte the one of
@@ -286,7 +332,10 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
             f"'{path}': the image is {width} x {height} pixels but its axes describe "
             f"{doc['layout']['width']} x {doc['layout']['height']}")
     names = sorted(c.name for c in header["channels"])
-    if names != ["diffuse", "specular"]:
+    if doc.get("kind") == "factored":
+        if names != ["factors"]:
+            raise CorruptFileError(f"'{path}': the channels are {', '.join(names) or 'none'}, not factors")
+    elif names != ["diffuse", "specular"]:
         raise CorruptFileError(f"'{path}': the channels are {', '.join(names) or 'none'}, not diffuse and specular")
     for c in header["channels"]:
         if (c.xSampling, c.ySampling) != (1, 1):
@@ -310,6 +359,8 @@ def read_table(path: str | os.PathLike[str]) -> TableFile:
         if img.shape != shape:  # pragma: no cover - the header's data window and sampling are checked
             raise CorruptFileError(f"'{path}': channel {name} is {img.shape}, expected {shape}")
     axes = doc.pop("_axes")
+    if doc.get("kind") == "factored":
+        return TableFile(path, doc, axes, chans)
     if math.prod(a.count for a in axes) != shape[0] * shape[1]:  # pragma: no cover - checked in schema
         raise CorruptFileError(f"'{path}': the axes do not match the pixel count")
     return TableFile(path, doc, axes, chans)

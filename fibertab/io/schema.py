@@ -20,7 +20,13 @@ from fibertab.errors import CorruptFileError, FormatVersionError, ParameterError
 from fibertab.models.base import SQRT3
 
 FORMAT_NAME = "fibertab"
+#: the version dense tables are written with (unchanged since version 1, so older readers read them)
 FORMAT_VERSION = 1
+#: the version that added factored tables (the key ``kind``); dense tables may carry it too
+FACTORED_FORMAT_VERSION = 2
+#: the versions this fibertab reads
+READ_VERSIONS = (1, 2)
+KINDS = ("dense", "factored")
 #: the EXR header attribute that holds the JSON document
 JSON_ATTRIBUTE = "fibertab"
 #: refuse larger or deeper JSON documents before parsing them
@@ -264,10 +270,16 @@ def check(doc: Any, where: str) -> dict[str, Any]:
           f"the document's format is {_shown(doc.get('format'))}, not \"fibertab\"")
     version = doc.get("format_version")
     _need(_integer(version), where, "format_version is missing or not an integer")
-    if version != FORMAT_VERSION:
+    if version not in READ_VERSIONS:
         raise FormatVersionError(
-            f"{where}: fibertab format version {version}, but this fibertab reads version {FORMAT_VERSION} only"
-            + ("; upgrade fibertab" if version > FORMAT_VERSION else ""))
+            f"{where}: fibertab format version {version}, but this fibertab reads versions "
+            f"{READ_VERSIONS[0]} to {READ_VERSIONS[-1]} only" + ("; upgrade fibertab" if version > READ_VERSIONS[-1] else ""))
+    kind = doc.get("kind", "dense") if version >= FACTORED_FORMAT_VERSION else "dense"
+    _need(isinstance(kind, str) and kind in KINDS, where, f"kind must be \"dense\" or \"factored\"; got {_shown(kind)}")
+    if kind == "factored":
+        from fibertab.io.factored_schema import check_factored
+
+        return check_factored(doc, where)
     for key in REQUIRED_KEYS:
         _need(key in doc, where, f"the document has no '{key}'")
     model = doc["model"]

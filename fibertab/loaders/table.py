@@ -80,29 +80,24 @@ def unfold(data: NDArray, axes: list[Axis]) -> tuple[NDArray, list[Axis]]:
 _locate = locate  # the name other modules used before
 
 
-@dataclass(eq=False)  # compared and hashed by identity (the plugin keys its uploads by table)
-class Table(Sampling):
-    """A fibertab table in memory, symmetry unfolded.
-
-    ``data`` has the shape ``(n_θL, n_φL, n_θV, n_φE[, n_H], 2)``, the last axis holding the
-    diffuse and specular channels; ``axes`` lists the matching :class:`~fibertab.axes.Axis`.
-    """
+class TableBase(Sampling):
+    """What every table kind offers, whatever it stores (dense :class:`Table`, factored
+    :class:`~fibertab.loaders.factored.FactoredTable`): the description, the height rules,
+    ``eval``/``eval_world``/``shade*``, and (from :class:`~fibertab.loaders.sampling.Sampling`)
+    ``sample``/``pdf``. A kind provides ``meta``, ``axes``, ``eval_angles``, ``lookup``,
+    ``albedo``, ``energy_conserving`` and the samplers' data."""
 
     meta: dict[str, Any]
     axes: list[Axis]
-    data: NDArray[np.float32]
-    path: Path | None = None
-
-    def __post_init__(self) -> None:
-        self._pairs: NDArray | None = None
-        self._scalar: tuple[Any, ...] | None = None
-        self._samplers: dict[str, Any] = {}
-        self._albedo: dict[str, NDArray] = {}
+    path: Path | None
+    #: "dense" or "factored" (docs/FORMAT.md §13); callers need not look at it
+    kind = "dense"
 
     def __repr__(self) -> str:
         shape = "x".join(str(a.count) for a in self.axes)
         where = f" from '{self.path}'" if self.path is not None else ""
-        return f"<fibertab Table {self.model} ({self.quantity}) {shape}{where}>"
+        label = "Table" if self.kind == "dense" else f"{self.kind} Table"
+        return f"<fibertab {label} {self.model} ({self.quantity}) {shape}{where}>"
 
     @property
     def model(self) -> str:
@@ -123,7 +118,7 @@ class Table(Sampling):
 
     @property
     def has_height(self) -> bool:
-        return self.axes[-1].name == HEIGHT_AXIS
+        return any(a.name == HEIGHT_AXIS for a in self.axes)
 
     @property
     def axis_names(self) -> list[str]:
@@ -134,17 +129,8 @@ class Table(Sampling):
         """Samples per axis, canonical order (unfolded)."""
         return tuple(a.count for a in self.axes)
 
-    @property
-    def peaks(self) -> NDArray[np.float64]:
-        """The largest stored value of each channel, (diffuse, specular)."""
-        return self.data.reshape(-1, 2).max(axis=0).astype(np.float64)
-
     def axis(self, name: str) -> Axis:
         return self.axes[self.axis_names.index(name)]
-
-    def channel(self, name: str) -> NDArray[np.float32]:
-        """One channel as an N-D array in canonical axis order."""
-        return self.data[..., CHANNELS.index(name)]
 
     def _heights(self, H: ArrayLike | None, topology: ArrayLike | None) -> NDArray[np.float64] | None:
         # the rules of docs/FORMAT.md §9 ("The height"): 5-D tables need H; a 4-D table takes none,
@@ -162,58 +148,6 @@ class Table(Sampling):
             if not np.all(np.abs(np.asarray(H, dtype=np.float64) - self.fixed_height) <= FIXED_HEIGHT_ATOL):
                 raise ParameterError(f"this 4-D table holds H = {self.fixed_height} only; got H = {H}")
         return None
-
-    def eval_angles(self, theta_l: ArrayLike, phi_l: ArrayLike, theta_v: ArrayLike, phi_e: ArrayLike,
-                    H: ArrayLike | None = None, *, topology: ArrayLike | None = None) -> NDArray[np.float64]:
-        """Interpolated (diffuse, specular) at fibre-frame angles, shape ``(..., 2)``.
-
-        ``H`` is the height (required when the table has an H axis); with ``topology`` (map
-        texels b ∈ [0, 1]) it is the mathematical height, and the lookup uses
-        H_eff = clamp(H + 0.5·b − 0.25, 0, √3) (MODEL.md §6.1).
-        """
-        h = self._heights(H, topology)
-        args = (theta_l, phi_l, theta_v, phi_e) + (() if h is None else (h,))
-        if all(isinstance(c, (float, int)) or np.ndim(c) == 0 for c in args):
-            return np.array(self.lookup(*(float(c) for c in args)))
-        coords = [np.asarray(c, dtype=np.float64) for c in args]
-        if self._pairs is None:
-            self._pairs = _as_pairs(self.data)
-        shape = np.broadcast_shapes(*(c.shape for c in coords))
-        flat = [np.broadcast_to(c, shape).ravel() for c in coords]
-        dims = self.data.shape[:-1]
-        samples = [a.samples for a in self.axes]
-        n = flat[0].size
-        out = np.empty((n, 2), dtype=np.float64)
-        for s in range(0, n, LOOKUP_BLOCK):
-            block = _interpolate(self._pairs, dims, samples, [f[s:s + LOOKUP_BLOCK] for f in flat])
-            out[s:s + LOOKUP_BLOCK, 0] = block.real
-            out[s:s + LOOKUP_BLOCK, 1] = block.imag
-        return out.reshape(shape + (2,))
-
-    def lookup(self, *x: float) -> tuple[float, float]:
-        """(diffuse, specular) at one point given as floats (θ_L, φ_L, θ_V, φ_E[, H]): the same
-        interpolation as :meth:`eval_angles`, in plain Python, for callers that shade one
-        point at a time (about 10× less overhead than a NumPy call)."""
-        if self._scalar is None:
-            dims = self.data.shape[:-1]
-            strides = [int(v) for v in np.cumprod((1,) + dims[:0:-1])[::-1]]
-            flat = memoryview(np.ascontiguousarray(self.data, dtype=np.float32).reshape(-1))
-            self._scalar = ([a.samples.tolist() for a in self.axes], strides, flat)
-        lists, strides, flat = self._scalar
-        if len(x) != len(lists):
-            raise ParameterError(f"this table has {len(lists)} axes; got {len(x)} coordinates")
-        corners = [(0, 1.0)]
-        for s, v, stride in zip(lists, x, strides):
-            v = min(max(v, s[0]), s[-1])
-            i = min(max(bisect.bisect_right(s, v) - 1, 0), len(s) - 2)
-            t = (v - s[i]) / (s[i + 1] - s[i])
-            corners = [(o + i * stride, w * (1.0 - t)) for o, w in corners] + \
-                      [(o + (i + 1) * stride, w * t) for o, w in corners]
-        d = sp = 0.0
-        for o, w in corners:
-            d += w * flat[2 * o]
-            sp += w * flat[2 * o + 1]
-        return d, sp
 
     def eval(self, light: Any, view: Any, H: ArrayLike | None = None, *,
              topology: ArrayLike | None = None) -> NDArray[np.float64]:
@@ -272,6 +206,100 @@ class Table(Sampling):
         tbn = tbn_from_tangent_normal(tangent, normal)
         return self.shade(to_fibre_frame(light, tbn), to_fibre_frame(view, tbn), kd, ks, H, topology=topology)
 
+    def max_albedo(self) -> dict[str, dict[str, float]]:
+        """The largest directional albedo of each channel in each transport mode."""
+        return {mode: {c: float(self.albedo(mode)[..., k].max()) for k, c in enumerate(CHANNELS)}
+                for mode in ("radiance", "importance")}
+
+    @property
+    def energy_scale(self) -> tuple[float, float]:
+        """The smallest factors :meth:`energy_conserving` applied to (diffuse, specular); (1, 1) if none."""
+        s = self.meta.get("energy_scale", {})
+        return float(s.get("diffuse", 1.0)), float(s.get("specular", 1.0))
+
+
+@dataclass(eq=False)  # compared and hashed by identity (the plugin keys its uploads by table)
+class Table(TableBase):
+    """A dense fibertab table in memory, symmetry unfolded.
+
+    ``data`` has the shape ``(n_θL, n_φL, n_θV, n_φE[, n_H], 2)``, the last axis holding the
+    diffuse and specular channels; ``axes`` lists the matching :class:`~fibertab.axes.Axis`.
+    """
+
+    meta: dict[str, Any]
+    axes: list[Axis]
+    data: NDArray[np.float32]
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        self._pairs: NDArray | None = None
+        self._scalar: tuple[Any, ...] | None = None
+        self._samplers: dict[str, Any] = {}
+        self._albedo: dict[str, NDArray] = {}
+
+    __repr__ = TableBase.__repr__
+
+    @property
+    def peaks(self) -> NDArray[np.float64]:
+        """The largest stored value of each channel, (diffuse, specular)."""
+        return self.data.reshape(-1, 2).max(axis=0).astype(np.float64)
+
+    def channel(self, name: str) -> NDArray[np.float32]:
+        """One channel as an N-D array in canonical axis order."""
+        return self.data[..., CHANNELS.index(name)]
+
+    def eval_angles(self, theta_l: ArrayLike, phi_l: ArrayLike, theta_v: ArrayLike, phi_e: ArrayLike,
+                    H: ArrayLike | None = None, *, topology: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Interpolated (diffuse, specular) at fibre-frame angles, shape ``(..., 2)``.
+
+        ``H`` is the height (required when the table has an H axis); with ``topology`` (map
+        texels b ∈ [0, 1]) it is the mathematical height, and the lookup uses
+        H_eff = clamp(H + 0.5·b − 0.25, 0, √3) (MODEL.md §6.1).
+        """
+        h = self._heights(H, topology)
+        args = (theta_l, phi_l, theta_v, phi_e) + (() if h is None else (h,))
+        if all(isinstance(c, (float, int)) or np.ndim(c) == 0 for c in args):
+            return np.array(self.lookup(*(float(c) for c in args)))
+        coords = [np.asarray(c, dtype=np.float64) for c in args]
+        if self._pairs is None:
+            self._pairs = _as_pairs(self.data)
+        shape = np.broadcast_shapes(*(c.shape for c in coords))
+        flat = [np.broadcast_to(c, shape).ravel() for c in coords]
+        dims = self.data.shape[:-1]
+        samples = [a.samples for a in self.axes]
+        n = flat[0].size
+        out = np.empty((n, 2), dtype=np.float64)
+        for s in range(0, n, LOOKUP_BLOCK):
+            block = _interpolate(self._pairs, dims, samples, [f[s:s + LOOKUP_BLOCK] for f in flat])
+            out[s:s + LOOKUP_BLOCK, 0] = block.real
+            out[s:s + LOOKUP_BLOCK, 1] = block.imag
+        return out.reshape(shape + (2,))
+
+    def lookup(self, *x: float) -> tuple[float, float]:
+        """(diffuse, specular) at one point given as floats (θ_L, φ_L, θ_V, φ_E[, H]): the same
+        interpolation as :meth:`eval_angles`, in plain Python, for callers that shade one
+        point at a time (about 10× less overhead than a NumPy call)."""
+        if self._scalar is None:
+            dims = self.data.shape[:-1]
+            strides = [int(v) for v in np.cumprod((1,) + dims[:0:-1])[::-1]]
+            flat = memoryview(np.ascontiguousarray(self.data, dtype=np.float32).reshape(-1))
+            self._scalar = ([a.samples.tolist() for a in self.axes], strides, flat)
+        lists, strides, flat = self._scalar
+        if len(x) != len(lists):
+            raise ParameterError(f"this table has {len(lists)} axes; got {len(x)} coordinates")
+        corners = [(0, 1.0)]
+        for s, v, stride in zip(lists, x, strides):
+            v = min(max(v, s[0]), s[-1])
+            i = min(max(bisect.bisect_right(s, v) - 1, 0), len(s) - 2)
+            t = (v - s[i]) / (s[i + 1] - s[i])
+            corners = [(o + i * stride, w * (1.0 - t)) for o, w in corners] + \
+                      [(o + (i + 1) * stride, w * t) for o, w in corners]
+        d = sp = 0.0
+        for o, w in corners:
+            d += w * flat[2 * o]
+            sp += w * flat[2 * o + 1]
+        return d, sp
+
     def albedo(self, mode: str = "radiance") -> NDArray[np.float64]:
         """Directional albedo per channel with k_d = k_s = 1 at every node of the fixed direction,
         ``(n_θ, n_φ[, n_H], 2)``: in ``radiance`` transport a(V) = ∫ f_r (N·L) dω_L (the camera
@@ -282,11 +310,6 @@ class Table(Sampling):
         if check_mode(mode) not in self._albedo:
             self._albedo[mode] = albedo(self, mode)
         return self._albedo[mode]
-
-    def max_albedo(self) -> dict[str, dict[str, float]]:
-        """The largest directional albedo of each channel in each transport mode."""
-        return {mode: {c: float(self.albedo(mode)[..., k].max()) for k, c in enumerate(CHANNELS)}
-                for mode in ("radiance", "importance")}
 
     def energy_conserving(self) -> "Table":
         """This table with its energy bounded: every cell (L, V, H) of each channel scaled by
@@ -310,11 +333,6 @@ class Table(Sampling):
         meta["energy_scale"] = {c: float(scale[..., k].min()) for k, c in enumerate(CHANNELS)}
         return Table(meta, list(self.axes), np.ascontiguousarray(self.data * scale, dtype=np.float32), self.path)
 
-    @property
-    def energy_scale(self) -> tuple[float, float]:
-        """The smallest factors :meth:`energy_conserving` applied to (diffuse, specular); (1, 1) if none."""
-        s = self.meta.get("energy_scale", {})
-        return float(s.get("diffuse", 1.0)), float(s.get("specular", 1.0))
 
 
 def _as_angles(w: Any) -> tuple[tuple[NDArray, NDArray], NDArray[np.bool_]]:
@@ -327,8 +345,13 @@ def _as_angles(w: Any) -> tuple[tuple[NDArray, NDArray], NDArray[np.bool_]]:
     return angles(arr), ~(arr[..., 2] > 0.0)
 
 
-def from_tabulated(tab: Any) -> Table:
-    """A :class:`Table` straight from a :class:`~fibertab.tabulate.Tabulated` (no file)."""
+def from_tabulated(tab: Any) -> TableBase:
+    """A :class:`Table` straight from a :class:`~fibertab.tabulate.Tabulated` (no file), or a
+    :class:`~fibertab.loaders.factored.FactoredTable` from a factored one."""
+    if getattr(tab.spec, "kind", "dense") == "factored":
+        from fibertab.loaders.factored import from_factored
+
+        return from_factored(tab)
     from fibertab._version import __version__
     from fibertab.io.schema import build
 
@@ -359,8 +382,9 @@ def _memory_bytes() -> int | None:
 PIXEL_TYPES = {"float32": np.float32, "float16": np.float16}
 
 
-def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conserve_energy: bool = False) -> Table:
-    """Read a fibertab table file.
+def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conserve_energy: bool = False) -> TableBase:
+    """Read a fibertab table file: a dense :class:`Table` or a
+    :class:`~fibertab.loaders.factored.FactoredTable` (docs/FORMAT.md §13), with the same API.
 
     ``conserve_energy`` returns :meth:`Table.energy_conserving` of the table: the lobes scaled
     down where an albedo exceeds 1, so that k_d + k_s ≤ 1 conserves energy (docs/FORMAT.md §12);
@@ -377,8 +401,15 @@ def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conse
 
     doc = read_header(path)
     axes = doc["_axes"]
-    cells = unfolded_cells(axes)
-    need = cells * 2 * 4  # two float32 channels in memory
+    factored = doc.get("kind") == "factored"
+    if factored:
+        from fibertab.io.factored_schema import factored_cells
+
+        cells = factored_cells(axes)
+        need = cells * 4  # one float32 per stored value
+    else:
+        cells = unfolded_cells(axes)
+        need = cells * 2 * 4  # two float32 channels in memory
     shape = "x".join(str(a.count) for a in axes)
     if cells > max_cells:
         raise TableFileError(f"'{path}': its axes ({shape}) describe {cells} cells, more than the {max_cells} "
@@ -398,9 +429,14 @@ def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conse
         if not np.isfinite(img).all():
             bad = int(np.size(img) - np.count_nonzero(np.isfinite(img)))
             raise CorruptFileError(f"'{path}': channel {name} holds {bad} non-finite values (NaN or infinity)")
-    table = _assemble(tf.meta, tf.axes, tf.channels, tf.path)
+    if factored:
+        from fibertab.loaders.factored import assemble_factored
+
+        table: TableBase = assemble_factored(tf.meta, tf.axes, tf.channels["factors"], tf.path)
+    else:
+        table = _assemble(tf.meta, tf.axes, tf.channels, tf.path)
     return table.energy_conserving() if conserve_energy else table
 
 
-__all__ = ["Table", "load", "from_tabulated", "multilinear", "locate", "storage_to_canonical", "unfold",
+__all__ = ["Table", "TableBase", "load", "from_tabulated", "multilinear", "locate", "storage_to_canonical", "unfold",
            "unfolded_cells", "ANGLE_AXES", "CHANNELS", "MAX_LOAD_CELLS"]
