@@ -67,3 +67,4 @@ FT_INLINE int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *
 
 #include "ft_entry.h"
 #include "ft_tab.h"
+#include "ft_factored.h"

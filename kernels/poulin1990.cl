@@ -74,3 +74,4 @@ FT_INLINE int ft_tile_floor(int j, float H, float p0, float p1, float *x0, float
 
 #include "ft_entry.h"
 #include "ft_tab.h"
+#include "ft_factored.h"

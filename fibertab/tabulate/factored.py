@@ -234,3 +234,117 @@ def tabulate_reference(spec: FactoredSpec) -> FactoredTabulated:
     """A factored table from the float64 reference (slow: for tests and small tables)."""
     return FactoredTabulated(spec, reference_factors(spec).astype(spec.dtype), "float64 NumPy reference")
 
+
+
+#: triples per launch of the factored kernels, at most (bounds the nodes' memory)
+_MAX_TRIPLES = 1 << 14
+
+
+def factored_kernel_defines(spec: FactoredSpec) -> dict[str, object]:
+    """The build options of kernels/ft_factored.h: the fast kernels' (ft_tab.h, for the setup
+    passes and the power) plus FT_FACTORED and the r samples' count."""
+    from fibertab.tabulate.fast import fast_kernel_defines
+
+    defines = fast_kernel_defines(spec.model_obj, spec.params, "intensity", "float")
+    defines["FT_FACTORED"] = 1
+    defines["FT_N_R"] = spec.axis(R_AXIS).count
+    return defines
+
+
+def _mirrorable(spec: FactoredSpec, mirror: bool) -> bool:
+    from fibertab.tabulate.spec import _symmetric
+
+    pl, pe = spec.axis("phi_l"), spec.axis("phi_e")
+    return mirror and pl.count % 2 == 0 and _symmetric(pl) and _symmetric(pe)
+
+
+def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any = None,
+                      mirror: bool = True) -> FactoredTabulated:
+    """The factors of ``spec`` on an OpenCL device (kernels/ft_factored.h after ft_tab.h's setup
+    passes). With ``mirror`` (B → −B, MODEL.md §8.1: D and G are even in (φ_L, φ_E) together)
+    only φ_L > 0 is computed where the φ axes are symmetric with an even φ_L count.
+    ``progress(values_done)`` is called after each batch. banks1994's factors are 1 (its
+    formulas are closed): no kernel runs."""
+    import pyopencl as cl
+
+    from fibertab.errors import KernelError
+    from fibertab.tabulate.opencl import get_runtime
+
+    model = spec.model_obj
+    shape = spec.storage_shape
+    if model.tile_segments == (0, 0):
+        values = np.ones(shape, dtype=spec.dtype)
+        if progress is not None:
+            progress(values.size)
+        return FactoredTabulated(spec, values, "closed form (no kernel)")
+    rt = runtime if runtime is not None else get_runtime()
+    defines = factored_kernel_defines(spec)
+    prg = rt.program(model.name, defines, width=1)
+    n, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
+    nh, npl, n_planes, npe = shape
+    n_arcs, n_floors = model.tile_segments
+    n_seg = n_arcs + n_floors
+    k_max = int(defines["FT_K_MAX"])
+    hdr_floats = 6 + 2 * n_arcs  # ft_tab.h FT_HDR
+    sym = _mirrorable(spec, mirror)
+    i_pl = np.arange(npl // 2, npl) if sym else np.arange(npl)
+    H, PL, PE = (g.ravel().astype(np.int32) for g in np.meshgrid(np.arange(nh), i_pl, np.arange(npe), indexing="ij"))
+    n_tri = H.size
+    f32 = np.float32
+    r = spec.axis(R_AXIS).samples
+    mf = cl.mem_flags
+    bufs: list = []
+
+    def buf(array: NDArray, flags: int = mf.READ_ONLY) -> "cl.Buffer":
+        b = cl.Buffer(rt.ctx, flags | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(array))
+        bufs.append(b)
+        return b
+
+    def scratch(nbytes: int) -> "cl.Buffer":
+        b = cl.Buffer(rt.ctx, mf.READ_WRITE, size=max(int(nbytes), 4))
+        bufs.append(b)
+        return b
+
+    out = np.zeros(shape, dtype=np.float32)
+    try:
+        ph_l = spec.axis("phi_l").samples.astype(f32)
+        ph_e = spec.axis("phi_e").samples.astype(f32)
+        hs = spec.heights.astype(f32)
+        b_phl, b_phe, b_hs = buf(ph_l), buf(ph_e), buf(hs)
+        b_th, b_tpl, b_tpe = buf(H), buf(PL), buf(PE)
+        b_r = buf(r.astype(f32))
+        b_rs = buf(np.sqrt(1.0 + spec.kappa * r).astype(f32))
+        b_out = scratch(out.nbytes)
+        phis = np.concatenate([ph_l, ph_e])
+        b_seg = scratch(nh * phis.size * max(n_seg, 1) * 8)
+        cl.Kernel(prg, "ft_setup_arcs")(rt.queue, (nh * phis.size,), None, buf(phis), np.int32(phis.size),
+                                        b_hs, np.int32(nh), p0, p1, b_seg)
+        rows = int(max(1, min(_MAX_TRIPLES // npe, n_tri // npe)))
+        batch = rows * npe
+        b_hdr = scratch(batch * hdr_floats * 4)
+        b_s2, b_w, b_nn = scratch(batch * k_max * 4), scratch(batch * k_max * 4), scratch(batch * 4)
+        # the node slots past each triple's list (ft_tab.h ft_setup_triples), once
+        cl.enqueue_fill_buffer(rt.queue, b_s2, np.float32(2.0), 0, batch * k_max * 4)
+        cl.enqueue_fill_buffer(rt.queue, b_w, np.float32(0.0), 0, batch * k_max * 4)
+        cl.enqueue_fill_buffer(rt.queue, b_nn, np.int32(0), 0, batch * 4)
+        setup = cl.Kernel(prg, "ft_setup_triples")
+        planes = cl.Kernel(prg, "ft_factored_planes")
+        local = (1,) if rt.info.kind == "cpu" else None  # as ft_tab.h's setup on CPUs (fast.py)
+        for t0 in range(0, n_tri, batch):
+            count = min(batch, n_tri - t0)
+            setup(rt.queue, (count // npe,), local, b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count // npe),
+                  b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1, b_hdr, b_s2, b_w, b_nn)
+            planes(rt.queue, (count,), None, b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count), b_r, b_rs,
+                   np.int32(npl), np.int32(npe), np.int32(sym), b_hdr, b_s2, b_w, b_nn, b_out)
+            if progress is not None:
+                rt.queue.finish()
+                progress(count * n_planes * (2 if sym else 1))
+        cl.enqueue_copy(rt.queue, out, b_out)
+        rt.queue.finish()
+    except cl.Error as exc:
+        raise KernelError(f"the {model.name} factored tabulation kernel failed on {rt.info.name}: {exc}") from None
+    finally:
+        rt.queue.finish()
+        for b in bufs:
+            b.release()
+    return FactoredTabulated(spec, out.astype(spec.dtype, copy=False), rt.info.name)
