@@ -52,6 +52,12 @@ class _Terminated(BaseException):
               help="Pixel type of the EXR channels.")
 @click.option("--fold/--no-fold", default=False, show_default=True,
               help="Store only θ_L ≥ 0 and φ_L ≥ 0 (exact mirror symmetries; needs even resolutions).")
+@click.option("--factored", is_flag=True,
+              help="Write a factored table (docs/FORMAT.md §13): the exact θ factorisation of a Phong model, D(φ_L, "
+                   "φ_E, H) and G(φ_L, φ_E, H, r); about 35x smaller and more accurate than the dense default. "
+                   "Not for --lobe blinn.")
+@click.option("--r-samples", "r_samples", type=int, metavar="N",
+              help="Samples of r of a factored table.  [default: 14]")
 @click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name.  [default: PoCL]")
 @click.option("--kernel", type=click.Choice(["fast", "direct"]), default="fast", show_default=True,
               help="fast: what depends on (H, φ) and (H, φ_L, φ_E) computed once; direct: every cell from "
@@ -67,13 +73,16 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
            params: tuple[str, ...], resolution: int | None, theta_l: int | None, phi_l: int | None,
            theta_v: int | None, phi_e: int | None, heights: int | None, height: float | None, sampling: str,
            quantity: str,
-           precision: str, fold: bool, device: str | None, kernel: str, chunk: int | None,
-           compression: str, force: bool, force_size: bool, quiet: bool) -> None:
+           precision: str, fold: bool, factored: bool, r_samples: int | None, device: str | None, kernel: str,
+           chunk: int | None, compression: str, force: bool, force_size: bool, quiet: bool) -> None:
     """Tabulate MODEL (default hast2006) into the EXR table OUTPUT.
 
     The table samples θ_L, θ_V (equally spaced; at cell centres for --quantity brdf) and φ_L, φ_E
     (Chebyshev points, dense towards the horizon) in (−90°, 90°) and, for hast2006, the
     height H (nodes of [0, √3]); its header describes it completely (see `fibertab info`).
+    With --factored it holds instead the θ-free factors D and G of a Phong model on
+    (φ_L, φ_E[, H], r), 64 x 64 [x 32] x 14 by default (7.9 MB), from which every lookup
+    rebuilds the exact θ dependence.
     The written path is printed on stdout. Before any work, the output is checked (writable,
     not an existing file without --force) and so is the memory the export needs: about the
     table itself plus one chunk (--force-size goes on anyway).
@@ -96,12 +105,27 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
             values[name] = value
         if height is not None and not m.has_height:
             raise ParameterError(f"model {m.name} has no topology height; --height applies to hast2006")
-        spec = tb.make_spec(
-            m.name, m.params_type.from_mapping(values, m.name),
-            theta_l=theta_l or resolution, phi_l=phi_l or resolution,
-            theta_v=theta_v or resolution, phi_e=phi_e or resolution,
-            heights=heights, height=height, quantity=quantity, precision=precision, fold=fold,
-            sampling=sampling)
+        if factored:
+            for flag, given in (("--theta-l-samples", theta_l), ("--theta-v-samples", theta_v),
+                                ("--sampling uniform", sampling != "adapted"), ("--fold", fold),
+                                ("--kernel direct", kernel != "fast"), ("--chunk", chunk)):
+                if given:
+                    raise click.UsageError(f"{flag} does not apply to a factored table (no θ axes, Chebyshev φ "
+                                           "samples, nothing folded, its own kernel)")
+        elif r_samples is not None:
+            raise click.UsageError("--r-samples applies to factored tables only (add --factored)")
+        params_ = m.params_type.from_mapping(values, m.name)
+        if factored:
+            spec = tb.make_spec(m.name, params_, phi_l=phi_l or resolution, phi_e=phi_e or resolution,
+                                heights=heights, height=height, quantity=quantity, precision=precision,
+                                factored=True, r_samples=r_samples)
+        else:
+            spec = tb.make_spec(
+                m.name, params_,
+                theta_l=theta_l or resolution, phi_l=phi_l or resolution,
+                theta_v=theta_v or resolution, phi_e=phi_e or resolution,
+                heights=heights, height=height, quantity=quantity, precision=precision, fold=fold,
+                sampling=sampling)
     except FibertabError as exc:
         raise _fail(exc) from None
     check_output(output, force, suffixes=(".exr",), what="a table")
@@ -123,7 +147,7 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
     try:
         with _progress(spec.cells, f"{m.name} {shape} on {runtime.info.name}", quiet) as step:
             tab = tb.tabulate(spec, runtime, chunk=chunk, progress=step, kernel=kernel)
-        path = exrio.write_table(output, tab, overwrite=force, compression=compression)
+        path = exrio.write_any(output, tab, overwrite=force, compression=compression)
     except FibertabError as exc:
         raise _fail(exc) from None
     except KeyboardInterrupt:
@@ -141,6 +165,8 @@ def table_bytes(spec: Any) -> int:
     """The bytes of a table's channels in memory (what the file holds, uncompressed)."""
     import numpy as np
 
+    if getattr(spec, "kind", "dense") == "factored":
+        return int(spec.nbytes)
     return spec.cells * len(spec.channels) * np.dtype(spec.dtype).itemsize
 
 

@@ -26,8 +26,12 @@ def describe(doc: dict[str, Any], path: Path) -> Iterator[str]:
     """Human-readable lines about a table's JSON document."""
     m = doc["model"]
     axes = doc["axes"]
+    factored = doc.get("kind") == "factored"
     cells = math.prod(a["count"] for a in axes)
-    yield f"{path}: fibertab table, format version {doc['format_version']}"
+    if factored:  # every plane (D and Ĝ at each r) of every (φ_L, φ_E[, H])
+        cells = cells // axes[-1]["count"] * doc["layout"]["planes"]
+    kind = "factored table (docs/FORMAT.md §13)" if factored else "table"
+    yield f"{path}: fibertab {kind}, format version {doc['format_version']}"
     yield f"  model       {m['name']}: {m.get('title', '')}"
     if m.get("reference"):
         yield f"              {m['reference']}"
@@ -36,7 +40,16 @@ def describe(doc: dict[str, Any], path: Path) -> Iterator[str]:
         yield f"  fixed       {k} = {v!r}"
     yield f"  quantity    {doc['quantity']}: {doc.get('quantity_definition', '')}"
     yield "  channels    " + ", ".join(c["name"] for c in doc["channels"]) + f" ({doc.get('pixel_type', '?')})"
-    yield f"  axes        {len(axes)}-D, " + " x ".join(str(a["count"]) for a in axes) + f" = {cells} cells"
+    if factored:
+        f = doc["factors"]
+        a, sp = f["diffuse"]["cos_theta_l_power"], f["specular"]
+        yield (f"  factors     I_d = cos^{a:g} θ_L · D(φ_L, φ_E{', H' if len(axes) == 4 else ''}); "
+               f"I_s = c^{sp['exponent']:g} cos^{sp['cos_theta_l_power']:g} θ_L · Ĝ(…, r)/√(1 + {sp['kappa']:g} r), "
+               "c = cos(θ_L + θ_V), r = 2 cos θ_L cos θ_V / c")
+        yield (f"  axes        {len(axes)}-D, " + " x ".join(str(a["count"]) for a in axes)
+               + f"; {doc['layout']['planes']} planes (D, Ĝ at each r) = {cells} values")
+    else:
+        yield f"  axes        {len(axes)}-D, " + " x ".join(str(a["count"]) for a in axes) + f" = {cells} cells"
     for a in axes:
         s = a["samples"]
         if a["unit"] == "rad":
@@ -49,9 +62,10 @@ def describe(doc: dict[str, Any], path: Path) -> Iterator[str]:
     lay = doc["layout"]
     yield (f"  layout      {lay['width']} x {lay['height']} pixels; rows {', '.join(lay['rows'])}; "
            f"columns {', '.join(lay['columns'])} (last axis fastest)")
-    folded = doc["symmetry"].get("folded", [])
-    yield "  symmetry    " + ("folded: " + "; ".join(doc["symmetry"]["rules"][n] for n in folded)
-                              if folded else "none folded (the full domain is stored)")
+    if not factored:
+        folded = doc["symmetry"].get("folded", [])
+        yield "  symmetry    " + ("folded: " + "; ".join(doc["symmetry"]["rules"][n] for n in folded)
+                                  if folded else "none folded (the full domain is stored)")
     g = doc.get("generator", {})
     yield f"  generator   fibertab {g.get('version', '?')} on {g.get('device', '?')}, {g.get('created', '?')}"
 

@@ -212,19 +212,30 @@ class FactoredTable(TableBase):
         from fibertab.io.schema import build
         from fibertab.tabulate.spec import TableSpec, make_spec
 
+        from fibertab.axes import height_axis
+        from fibertab.tabulate.spec import DEFAULT_HEIGHTS
+
         params = self.meta["model"]["parameters"]
         counts = {} if self.sampling_grid is None else dict(zip(("theta_l", "phi_l", "theta_v", "phi_e"),
                                                                 self.sampling_grid))
         spec = make_spec(self.model, dict(params), quantity=self.quantity, height=self.fixed_height,
                          heights=2 if self.has_height else None, **counts)
         axes = list(spec.axes[:4])
+        if self.sampling_grid is None:
+            # φ at the table's own samples: there the grid holds the stored factors themselves, not
+            # values interpolated in the last cell before the horizon (where D falls like cos φ_L,
+            # and an albedo, which divides by N·L, would see the interpolation's relative error)
+            axes[1], axes[3] = self.axis("phi_l"), self.axis("phi_e")
         if self.has_height:
-            axes.append(self.axis(HEIGHT_AXIS))
+            h = self.axis(HEIGHT_AXIS)
+            axes.append(h if h.count <= DEFAULT_HEIGHTS else height_axis(DEFAULT_HEIGHTS))
         spec = TableSpec(spec.model, spec.params, tuple(axes), spec.quantity, spec.precision, spec.fixed_height)
         tl, pl, tv, pe = (a.samples for a in axes[:4])
         # the factors at the grid's (φ_L, φ_E[, H]): linear in u along each axis, separably
         vals = self.values.astype(np.float64)
         for k, (ax, x) in enumerate(zip(self._angle_axes, [pl, pe] + ([axes[4].samples] if self.has_height else []))):
+            if ax.count == x.size and np.array_equal(ax.samples, x):
+                continue  # the table's own samples: the stored values
             vals = np.moveaxis(np.tensordot(_hat_matrix(ax, x), vals, axes=([1], [k])), 0, k)
         d = vals[..., 0]
         g_hat = vals[..., 1:]

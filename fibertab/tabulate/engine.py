@@ -33,6 +33,13 @@ def tabulate(
     """
     if kernel not in KERNELS:
         raise ParameterError(f"unknown kernel {kernel!r}; choose one of: {', '.join(KERNELS)}")
+    if getattr(spec, "kind", "dense") == "factored":  # docs/FORMAT.md §13: kernels/ft_factored.h
+        from fibertab.tabulate.factored import tabulate_factored
+
+        if kernel != "fast":
+            raise ParameterError("a factored table is tabulated by its own kernel (after the fast kernel's setup); "
+                                 "drop kernel='direct'")
+        return tabulate_factored(spec, runtime, progress=progress, mirror=mirror)  # type: ignore[arg-type,return-value]
     rt = runtime if runtime is not None else get_runtime()
     if kernel == "fast":
         return _tabulate_fast(spec, rt, chunk, progress, mirror)
@@ -43,6 +50,10 @@ def workspace_bytes(spec: TableSpec, kernel: str = "fast", chunk: int | None = N
     """Memory a tabulation needs beyond its output arrays (an upper bound): the direct kernel's
     two float32 staging chunks per channel, or the fast kernel's nodes and headers of one batch
     of triples plus its per-(H, φ) intervals and pair data."""
+    if getattr(spec, "kind", "dense") == "factored":
+        from fibertab.tabulate.factored import workspace_bytes_factored
+
+        return workspace_bytes_factored(spec)  # type: ignore[arg-type]
     if kernel == "direct":
         c = max(1, min(int(DEFAULT_CHUNK if chunk is None else chunk), spec.cells))
         return 2 * 2 * len(spec.channels) * 4 * c

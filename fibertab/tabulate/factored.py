@@ -39,9 +39,9 @@ from fibertab.models.base import Model, Params, check_height
 #: the default resolutions of a factored table: 64 × 80 Chebyshev points of φ_L × φ_E, 23 heights,
 #: 16 samples of r (and D): 7.5 MB of float32
 FACTORED_PHI_L = 64
-FACTORED_PHI_E = 80
-FACTORED_HEIGHTS = 23
-FACTORED_R = 16
+FACTORED_PHI_E = 64
+FACTORED_HEIGHTS = 32
+FACTORED_R = 14
 #: the specular below this fraction of its peak is dropped beyond r_max (see the module's docstring)
 R_EPSILON = 1e-6
 #: r_max for exponents so small that 1 + ε^(−1/n) is huge
@@ -237,7 +237,7 @@ def tabulate_reference(spec: FactoredSpec) -> FactoredTabulated:
 
 
 #: triples per launch of the factored kernels, at most (bounds the nodes' memory)
-_MAX_TRIPLES = 1 << 14
+_MAX_TRIPLES = 1 << 12
 
 
 def factored_kernel_defines(spec: FactoredSpec) -> dict[str, object]:
@@ -249,6 +249,17 @@ def factored_kernel_defines(spec: FactoredSpec) -> dict[str, object]:
     defines["FT_FACTORED"] = 1
     defines["FT_N_R"] = spec.axis(R_AXIS).count
     return defines
+
+
+def workspace_bytes_factored(spec: FactoredSpec) -> int:
+    """Memory a factored tabulation needs beyond its output (an upper bound): one batch's nodes
+    and headers, the (H, φ) intervals and the device's copy of the output."""
+    if spec.model_obj.tile_segments == (0, 0):
+        return 0
+    k_max = int(factored_kernel_defines(spec)["FT_K_MAX"])
+    nh, npl, _, npe = spec.storage_shape
+    batch = min(nh * npl * npe, max(npe, (_MAX_TRIPLES // npe) * npe))
+    return batch * (k_max * 8 + 14 * 4) + nh * npl * npe * 12 + nh * (npl + npe) * 16 + spec.cells * 4
 
 
 def _mirrorable(spec: FactoredSpec, mirror: bool) -> bool:
@@ -279,7 +290,8 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
         return FactoredTabulated(spec, values, "closed form (no kernel)")
     rt = runtime if runtime is not None else get_runtime()
     defines = factored_kernel_defines(spec)
-    prg = rt.program(model.name, defines, width=1)
+    prg_setup = rt.program(model.name, defines, width=1)
+    prg = rt.program(model.name, defines)
     n, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
     nh, npl, n_planes, npe = shape
     n_arcs, n_floors = model.tile_segments
@@ -317,25 +329,30 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
         b_out = scratch(out.nbytes)
         phis = np.concatenate([ph_l, ph_e])
         b_seg = scratch(nh * phis.size * max(n_seg, 1) * 8)
-        cl.Kernel(prg, "ft_setup_arcs")(rt.queue, (nh * phis.size,), None, buf(phis), np.int32(phis.size),
+        cl.Kernel(prg_setup, "ft_setup_arcs")(rt.queue, (nh * phis.size,), None, buf(phis), np.int32(phis.size),
                                         b_hs, np.int32(nh), p0, p1, b_seg)
         rows = int(max(1, min(_MAX_TRIPLES // npe, n_tri // npe)))
         batch = rows * npe
         b_hdr = scratch(batch * hdr_floats * 4)
-        b_s2, b_w, b_nn = scratch(batch * k_max * 4), scratch(batch * k_max * 4), scratch(batch * 4)
+        # (the main pass loads whole vectors of a row's nodes: FT_W floats of slack at the end)
+        pad = 4 * rt.vector_width
+        b_s2, b_w, b_nn = scratch(batch * k_max * 4 + pad), scratch(batch * k_max * 4 + pad), scratch(batch * 4)
         # the node slots past each triple's list (ft_tab.h ft_setup_triples), once
-        cl.enqueue_fill_buffer(rt.queue, b_s2, np.float32(2.0), 0, batch * k_max * 4)
-        cl.enqueue_fill_buffer(rt.queue, b_w, np.float32(0.0), 0, batch * k_max * 4)
+        cl.enqueue_fill_buffer(rt.queue, b_s2, np.float32(2.0), 0, batch * k_max * 4 + pad)
+        cl.enqueue_fill_buffer(rt.queue, b_w, np.float32(0.0), 0, batch * k_max * 4 + pad)
         cl.enqueue_fill_buffer(rt.queue, b_nn, np.int32(0), 0, batch * 4)
-        setup = cl.Kernel(prg, "ft_setup_triples")
+        setup = cl.Kernel(prg_setup, "ft_setup_triples")
         planes = cl.Kernel(prg, "ft_factored_planes")
-        local = (1,) if rt.info.kind == "cpu" else None  # as ft_tab.h's setup on CPUs (fast.py)
+        # one work item per work-group on CPUs, as fast.py launches ft_tab.h's kernels
+        cpu = rt.info.kind == "cpu"
+        n_blocks = -(-npe // rt.vector_width)
         for t0 in range(0, n_tri, batch):
             count = min(batch, n_tri - t0)
-            setup(rt.queue, (count // npe,), local, b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count // npe),
-                  b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1, b_hdr, b_s2, b_w, b_nn)
-            planes(rt.queue, (count,), None, b_th, b_tpl, b_tpe, np.int32(t0), np.int32(count), b_r, b_rs,
-                   np.int32(npl), np.int32(npe), np.int32(sym), b_hdr, b_s2, b_w, b_nn, b_out)
+            setup(rt.queue, (count // npe,), (1,) if cpu else None, b_th, b_tpl, b_tpe, np.int32(t0),
+                  np.int32(count // npe), b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1,
+                  b_hdr, b_s2, b_w, b_nn)
+            planes(rt.queue, (n_blocks, count // npe), (1, 1) if cpu else None, b_th, b_tpl, np.int32(t0),
+                   b_r, b_rs, np.int32(npl), np.int32(npe), np.int32(sym), b_hdr, b_s2, b_w, b_nn, b_out)
             if progress is not None:
                 rt.queue.finish()
                 progress(count * n_planes * (2 if sym else 1))

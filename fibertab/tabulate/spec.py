@@ -121,14 +121,32 @@ def make_spec(
     theta_v: int | None = None, phi_e: int | None = None,
     heights: int | None = None, height: float | None = None,
     quantity: str = "intensity", precision: str = "float", fold: bool = False,
-    sampling: str = DEFAULT_SAMPLING,
+    sampling: str = DEFAULT_SAMPLING, factored: bool = False, r_samples: int | None = None,
 ) -> TableSpec:
     """A :class:`TableSpec`; resolutions left out take the ``DEFAULT_*`` values.
+
+    ``factored`` asks for a factored table instead (docs/FORMAT.md §13): a
+    :class:`~fibertab.tabulate.factored.FactoredSpec` over (φ_L, φ_E[, H], r), with ``r_samples``
+    samples of r; it has no θ axes, folds nothing and places its φ samples at Chebyshev points.
 
     ``sampling`` places the angle samples (see :data:`SAMPLINGS` and :mod:`fibertab.axes`); H
     gets ``heights`` equal nodes of [0, √3]. ``height`` fixes H (a 4-D table); ``fold`` stores
     only θ_L ≥ 0 and φ_L ≥ 0 (MODEL.md §8.1), which needs even θ_L and φ_L resolutions.
     """
+    if factored:
+        from fibertab.tabulate.factored import make_factored_spec
+
+        for name, value in (("theta_l", theta_l), ("theta_v", theta_v)):
+            if value is not None:
+                raise ParameterError(f"a factored table has no {name} axis (θ enters analytically); drop {name}")
+        if fold:
+            raise ParameterError("a factored table folds nothing (it is small already); drop fold")
+        if sampling != DEFAULT_SAMPLING:
+            raise ParameterError("a factored table places its φ samples at Chebyshev points; drop sampling")
+        return make_factored_spec(model, params, phi_l=phi_l, phi_e=phi_e, heights=heights, height=height,
+                                  r_samples=r_samples, quantity=quantity, precision=precision)  # type: ignore[return-value]
+    if r_samples is not None:
+        raise ParameterError("r_samples applies to factored tables only (factored=True)")
     m = get_model(model)
     if params is None:
         params = m.params_type()

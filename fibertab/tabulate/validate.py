@@ -28,9 +28,9 @@ from typing import Any, Iterator
 import numpy as np
 from numpy.typing import NDArray
 
-from fibertab.axes import HEIGHT_AXIS
+from fibertab.axes import ANGLE_AXES, HEIGHT_AXIS
 from fibertab.errors import ParameterError
-from fibertab.loaders.table import CHANNELS, Table, load
+from fibertab.loaders.table import CHANNELS, Table, TableBase, load
 
 #: the table fails when a sample differs from the model by more than this fraction of the
 #: channel's peak: float32 kernels err by ≤ 3e-4 there (MODEL.md tangencies, grazing views),
@@ -147,7 +147,7 @@ def _fmt_input(name: str, v: float) -> str:
     return f"{v:.4g}" if name == HEIGHT_AXIS else f"{math.degrees(v):.2f}°"
 
 
-def _reference(table: Table, coords: list[NDArray[np.float64]]) -> NDArray[np.float64]:
+def _reference(table: TableBase, coords: list[NDArray[np.float64]]) -> NDArray[np.float64]:
     from fibertab.io.schema import parameters
 
     model, params = parameters(table.meta)
@@ -164,14 +164,14 @@ def _reference(table: Table, coords: list[NDArray[np.float64]]) -> NDArray[np.fl
     return out
 
 
-def _errors(table: Table, coords: list[NDArray[np.float64]], got: NDArray[np.float64],
-            peaks: NDArray[np.float64]) -> list[ChannelError]:
+def _errors(table: TableBase, coords: list[NDArray[np.float64]], got: NDArray[np.float64],
+            peaks: NDArray[np.float64], names: list[str]) -> list[ChannelError]:
     ref = _reference(table, coords)
     err = np.abs(got - ref)
     out = []
     for c, name in enumerate(CHANNELS):
         k = int(np.argmax(err[:, c]))
-        worst = {a: float(x[k]) for a, x in zip(table.axis_names, coords)}
+        worst = {a: float(x[k]) for a, x in zip(names, coords)}
         worst.update(table=float(got[k, c]), model=float(ref[k, c]))
         out.append(ChannelError(name, float(peaks[c]), float(err[k, c]), float(np.sqrt(np.mean(err[:, c] ** 2))),
                                 worst))
@@ -188,6 +188,29 @@ def sample_cells(table: Table, count: int, rng: np.random.Generator) -> NDArray[
     return np.unique(np.concatenate([idx, corners]), axis=0)
 
 
+def factored_sample_points(table: Any, count: int, rng: np.random.Generator) -> list[NDArray[np.float64]]:
+    """(θ_L, φ_L, θ_V, φ_E[, H]) at random nodes of a factored table's (φ_L, φ_E[, H], r) grid and
+    its corners, θ chosen so that r is the node's r exactly (docs/FORMAT.md §13.1): θ_V = −θ_L,
+    cos² θ_L = r/2 for r ≤ 2 (c = 1), θ_V = θ_L with cos² θ_L = r / (2 (r − 1)) above (c = 2 cos² θ_L − 1).
+    There a lookup interpolates nothing: it is the stored factors times the analytic ones."""
+    dims = tuple(a.count for a in table.axes)
+    total = math.prod(dims)
+    flat = rng.choice(total, size=min(count, total), replace=False) if count > 0 else np.zeros(0, np.intp)
+    idx = np.stack(np.unravel_index(flat, dims), axis=-1) if flat.size else np.zeros((0, len(dims)), np.intp)
+    corners = np.array(list(np.ndindex(*(2,) * len(dims)))) * (np.array(dims) - 1)
+    idx = np.unique(np.concatenate([idx, corners]), axis=0)
+    x = [a.samples[idx[:, k]] for k, a in enumerate(table.axes)]
+    r = x[-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(r <= 2.0, np.arccos(np.sqrt(np.clip(r / 2.0, 0.0, 1.0))),
+                     np.arccos(np.sqrt(np.clip(r / (2.0 * (r - 1.0)), 0.0, 1.0))))
+    # (r = 0 is the pole θ_L = ±π/2, where cos θ_L = 6e-17 gives r ≈ 1e-32: the node itself)
+    sign = np.where(rng.random(t.size) < 0.5, -1.0, 1.0)
+    tl = sign * t
+    tv = np.where(r <= 2.0, -tl, tl)
+    return [tl, x[0], tv, x[1]] + ([x[2]] if table.has_height else [])
+
+
 def validate(source: Table | str | os.PathLike[str], *, points: int = DEFAULT_POINTS,
              samples: int = DEFAULT_SAMPLES, seed: int = 0, tolerance: float | None = None) -> Validation:
     """Compare a table (or the table file at a path) with its model; see the module's description.
@@ -199,25 +222,35 @@ def validate(source: Table | str | os.PathLike[str], *, points: int = DEFAULT_PO
         raise ParameterError(f"validate needs points ≥ 1 and samples ≥ 0; got {points} and {samples}")
     if tolerance is not None and not (0.0 < tolerance < 1.0):
         raise ParameterError(f"the tolerance is a fraction of the peak in (0, 1); got {tolerance}")
-    table = source if isinstance(source, Table) else load(source)
+    table = source if isinstance(source, TableBase) else load(source)
     if tolerance is None:
         tolerance = HALF_TOLERANCE if table.meta.get("pixel_type") == "float16" else DEFAULT_TOLERANCE
     rng = np.random.default_rng(seed)
     peaks = table.peaks
-    rep = Validation(table.path, table.model, table.parameters, table.quantity, table.shape, table.axis_names,
+    factored = table.kind == "factored"
+    names = list(ANGLE_AXES) + ([HEIGHT_AXIS] if table.has_height else []) if factored else table.axis_names
+    rep = Validation(table.path, table.model, table.parameters, table.quantity, table.shape, names,
                      seed, tolerance)
 
-    # at the samples: the stored values themselves
-    cells = sample_cells(table, samples, rng)
-    at = [a.samples[cells[:, k]] for k, a in enumerate(table.axes)]
-    stored = table.data[tuple(cells.T)].astype(np.float64)
-    rep.samples, rep.n_samples = _errors(table, at, stored, peaks), len(cells)
+    if factored:
+        # at the samples: points whose lookup is exactly the stored factors times the analytic ones
+        at = factored_sample_points(table, samples, rng)
+        stored = table.eval_angles(*at[:4], at[4] if table.has_height else None)
+    else:
+        # at the samples: the stored values themselves
+        cells = sample_cells(table, samples, rng)
+        at = [a.samples[cells[:, k]] for k, a in enumerate(table.axes)]
+        stored = table.data[tuple(cells.T)].astype(np.float64)
+    rep.samples, rep.n_samples = _errors(table, at, stored, peaks, names), len(at[0])
 
     # between the samples: uniform over each axis' domain
     # (open at the angle axes' ends: the horizon and the poles are not valid inputs)
-    between = [rng.uniform(np.nextafter(a.domain[0], a.domain[1]), a.domain[1], points) for a in table.axes]
+    half = 0.5 * math.pi
+    domains = [(-half, half)] * 4 + ([(0.0, math.sqrt(3.0))] if table.has_height else []) if factored \
+        else [a.domain for a in table.axes]
+    between = [rng.uniform(np.nextafter(lo, hi), hi, points) for lo, hi in domains]
     got = table.eval_angles(*between[:4], between[4] if table.has_height else None)
-    rep.between, rep.n_between = _errors(table, between, got, peaks), points
+    rep.between, rep.n_between = _errors(table, between, got, peaks, names), points
     rep.albedo = table.max_albedo()
     return rep
 
