@@ -98,7 +98,7 @@ def _summary(result: Any, wall: float) -> None:
               help="The folder of the tables and of manifest.jsonl (created if missing).")
 @click.option("-p", "--param", "params", multiple=True, metavar="NAME=V1,V2,...",
               help="Add NAME's values to the product (or START:STOP:COUNT); any setting (model, resolution, "
-                   "theta_l, ..., heights, height, quantity, precision, sampling, fold) or model parameter.")
+                   "theta_l, ..., heights, height, quantity, precision, sampling, fold, factored, r_samples) or model parameter.")
 @click.option("--scheduler", metavar="tcp://HOST:PORT",
               help="Run on this Dask scheduler instead of an embedded local cluster.")
 @click.option("--workers", type=click.IntRange(1, 1024), help="Workers of the embedded cluster [default: half the cores, at least 2].")

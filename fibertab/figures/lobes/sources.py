@@ -20,7 +20,7 @@ from fibertab.models import get_model
 from fibertab.models.base import SQRT3, Params, check_height
 
 if TYPE_CHECKING:  # pragma: no cover
-    from fibertab.loaders.table import Table
+    from fibertab.loaders.table import Table, TableBase
 
 #: what a lobe can show: one stored channel, or k_d·diffuse + k_s·specular
 CHANNELS = ("diffuse", "specular", "sum")
@@ -129,7 +129,7 @@ class LobeSource(abc.ABC):
 class TableSource(LobeSource):
     """A table's channels, interpolated multilinearly as :meth:`Table.eval_angles` does."""
 
-    def __init__(self, table: "Table") -> None:
+    def __init__(self, table: "TableBase") -> None:
         self.table = table
         m = get_model(table.model)
         self.model = m.name
@@ -150,7 +150,8 @@ class TableSource(LobeSource):
     def peak(self, channel: str, weights: tuple[float, float]) -> float:
         key = (channel, weights)
         if key not in self._peaks:
-            data = self.table.data
+            # a dense table's cells; a factored one's values on its dense sampling grid
+            data = self.table.data if self.table.kind == "dense" else self.table.sampling_table().data
             self._peaks[key] = float(np.max(combine(data[..., 0], data[..., 1], channel, weights)))
         return self._peaks[key]
 
@@ -217,13 +218,13 @@ def make_sources(table: "str | os.PathLike[str] | Table | None" = None, *, model
 
     ``params`` given without ``model`` change the table's model's parameters for the overlay.
     """
-    from fibertab.loaders.table import Table, load
+    from fibertab.loaders.table import TableBase, load
 
     if table is None:
         if model is None:
             raise ParameterError("give a table or a model to plot")
         return ModelSource(model, params, quantity or "intensity"), None
-    tab = table if isinstance(table, Table) else load(table)
+    tab = table if isinstance(table, TableBase) else load(table)
     main = TableSource(tab)
     if quantity is not None and quantity != main.quantity:
         raise ParameterError(f"the table stores the {main.quantity}; the overlay must show the same "

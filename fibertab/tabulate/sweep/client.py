@@ -193,6 +193,17 @@ class _SlabTable:
     device: str = ""
 
 
+def _tabulated(spec: Any, channels: dict[str, Any], device: str) -> Any:
+    """A worker's returned channels as what the writer takes, dense or factored."""
+    if getattr(spec, "kind", "dense") == "factored":
+        from fibertab.tabulate.factored import FactoredTabulated
+
+        return FactoredTabulated(spec, channels["factors"].reshape(spec.storage_shape), device)
+    from fibertab.tabulate import Tabulated
+
+    return Tabulated(spec, channels, device)
+
+
 def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engine, *,
               device: str | None = None, chunk: int | None = None, writer: str = "auto",
               slab_cells: int | None = None, retries: int = DEFAULT_RETRIES,
@@ -361,7 +372,7 @@ def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engin
                     if res.get("status") == "ok" and "channels" in res:  # the client writes
                         t = time.perf_counter()
                         try:
-                            exrio.write_table(folder / job.name, Tabulated(job.spec, res["channels"], res["device"]),
+                            exrio.write_any(folder / job.name, _tabulated(job.spec, res["channels"], res["device"]),
                                               overwrite=True)
                             target = folder / job.name
                             res.update(bytes=target.stat().st_size, sha256=sha256_file(target))

@@ -20,6 +20,7 @@ from fibertab.errors import FibertabError, ParameterError, PlanError
 SETTINGS: dict[str, type] = {
     "model": str, "resolution": int, "theta_l": int, "phi_l": int, "theta_v": int, "phi_e": int,
     "heights": int, "height": float, "quantity": str, "precision": str, "sampling": str, "fold": bool,
+    "factored": bool, "r_samples": int,
 }
 
 
@@ -197,6 +198,8 @@ class Job:
         """The pixels' size (uncompressed)."""
         if self.spec is None:
             return 0
+        if getattr(self.spec, "kind", "dense") == "factored":
+            return int(self.spec.nbytes)
         return self.cells * len(self.spec.channels) * np.dtype(self.spec.dtype).itemsize
 
 
@@ -219,6 +222,23 @@ def spec_from_row(row: Mapping[str, Any]) -> tuple[Any, str, dict[str, Any], dic
     if "height" in settings and not model.has_height:
         raise ParameterError(f"model {model.name} has no topology height; height applies to hast2006")
     r = settings.get("resolution")
+    if settings.get("factored", False):  # docs/FORMAT.md §13: the same make_spec call as `export --factored`
+        for k in ("theta_l", "theta_v", "sampling", "fold"):
+            if k in settings and (k != "fold" or settings[k]):
+                raise ParameterError(f"setting {k!r} does not apply to a factored table (factored = true)")
+        spec = tb.make_spec(
+            model.name, model.params_type.from_mapping(values, model.name),
+            phi_l=settings.get("phi_l") or r, phi_e=settings.get("phi_e") or r,
+            heights=settings.get("heights"), height=settings.get("height"),
+            quantity=settings.get("quantity", "intensity"), precision=settings.get("precision", "float"),
+            factored=True, r_samples=settings.get("r_samples"))
+        resolved = {"quantity": spec.quantity, "precision": spec.precision, "factored": True}
+        resolved.update({a.name: a.count for a in spec.axes})
+        if spec.fixed_height is not None:
+            resolved["height"] = spec.fixed_height
+        return spec, model.name, spec.params.as_dict(), resolved
+    if "r_samples" in settings:
+        raise ParameterError("setting 'r_samples' applies to factored tables only (factored = true)")
     spec = tb.make_spec(
         model.name, model.params_type.from_mapping(values, model.name),
         theta_l=settings.get("theta_l") or r, phi_l=settings.get("phi_l") or r,
@@ -241,6 +261,8 @@ def table_name(spec: Any, settings: Mapping[str, Any]) -> str:
     parts.append("x".join(str(a.count * (2 if a.folded else 1)) for a in spec.axes))
     if spec.fixed_height is not None:
         parts.append(f"H={_fmt(float(spec.fixed_height))}")
+    if getattr(spec, "kind", "dense") == "factored":
+        return _safe("_".join(parts + [spec.quantity, spec.precision, "factored"])) + ".exr"
     parts += [spec.quantity, spec.precision, str(settings["sampling"])]
     if spec.folded:
         parts.append("fold")
@@ -270,7 +292,8 @@ def plan_jobs(rows: Sequence[Mapping[str, Any]]) -> list[Job]:
 def slab_ranges(spec: Any, slab_cells: int | None) -> list[tuple[int, int]]:
     """[(h0, h1), ...]: the H slices of each slab of a table, or one range for the whole table."""
     nh = spec.storage_shape[0]
-    if slab_cells is None or spec.cells <= slab_cells or not spec.has_height_axis or nh < 2:
+    factored = getattr(spec, "kind", "dense") == "factored"  # small: never split
+    if factored or slab_cells is None or spec.cells <= slab_cells or not spec.has_height_axis or nh < 2:
         return [(0, nh)]
     per_h = spec.cells // nh
     step = max(1, int(slab_cells) // per_h)

@@ -36,8 +36,14 @@ def _same_document(path: Path, spec: Any) -> bool:
         return False
     doc.pop("_axes", None)
     height, width = spec.image_shape
-    want = json.loads(json.dumps(build(spec, doc["generator"].get("device", ""), doc["generator"].get("version", ""),
-                                       spec.precision, width, height)))
+    if getattr(spec, "kind", "dense") == "factored":
+        from fibertab.io.factored_schema import build_factored
+
+        want = json.loads(json.dumps(build_factored(spec, doc["generator"].get("device", ""),
+                                                    doc["generator"].get("version", ""))))
+    else:
+        want = json.loads(json.dumps(build(spec, doc["generator"].get("device", ""),
+                                           doc["generator"].get("version", ""), spec.precision, width, height)))
     for d in (doc, want):
         d["generator"].pop("created", None)
     return bool(doc == want)
@@ -72,7 +78,7 @@ def run_table(name: str, spec: Any, folder: str, probe: str | None, device: str 
         row["device"] = tab.device
         timings = {"tabulate_s": t1 - t0}
         if shared:
-            exrio.write_table(target, tab, overwrite=True)
+            exrio.write_any(target, tab, overwrite=True)
             row.update(status="ok", written_by="worker", bytes=target.stat().st_size, sha256=sha256_file(target))
             timings["write_s"] = time.perf_counter() - t1
         else:
