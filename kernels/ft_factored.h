@@ -99,7 +99,8 @@ __kernel void ft_factored_planes(__global const int *tri_h, __global const int *
         lb.x0 = 0.0f;
         lb.peak = 0.5f * (d.phi_l + d.phi_e);
         lb.hsup = r > 1.0f ? asin(sqrt(1.0f / r)) : FT_HALF_PI;
-        lb.sigma = (r > 0.0f && FT_N_REAL > 0.0f) ? sqrt(1.0f / (2.0f * FT_N_REAL * r)) : FT_WIDE;
+        const float nr = FT_N_REAL * r; /* the lobe's Gaussian width 1/√(2 n r); none for n r = 0 */
+        lb.sigma = nr > 0.0f ? sqrt(0.5f / nr) : FT_WIDE;
         lb.ce_s = sincos(lb.peak - d.phi_e, &lb.ce_c);
         lb.cl_s = sincos(lb.peak - d.phi_l, &lb.cl_c);
         ft_f S = 0.0f;
