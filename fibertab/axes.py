@@ -48,8 +48,13 @@ MIN_SAMPLES = 2
 MAX_SAMPLES = 4096
 
 #: how the samples of an axis are placed (the ``sampling`` field of the file); any other name is
-#: allowed in files, as the samples themselves are stored
-SAMPLINGS = ("cell_centres", "inset_nodes", "chebyshev", "nodes")
+#: allowed in files, as the samples themselves are stored. (Not the table-wide sampling scheme
+#: "adapted"/"uniform" of :data:`fibertab.tabulate.spec.SCHEMES`, which chooses among these.)
+AXIS_SAMPLINGS = ("cell_centres", "inset_nodes", "chebyshev", "nodes")
+#: a folded axis and the axis mirrored with it (MODEL.md §8.1, docs/FORMAT.md)
+FOLD_PARTNERS = {"phi_l": "phi_e", "theta_l": "theta_v"}
+#: samples symmetric about 0 to this (the mirror images of MODEL.md §8.1 map them onto each other)
+SYMMETRY_ATOL = 1e-12
 #: the inset m of ``inset_nodes`` θ axes of intensity tables, in radians: clamping in the last
 #: m before a pole moves the diffuse by at most m·|∂I/∂θ| ≤ m
 THETA_INSET = 1e-3
@@ -71,6 +76,12 @@ class Axis:
     @property
     def count(self) -> int:
         return int(self.samples.size)
+
+    @property
+    def symmetric(self) -> bool:
+        """Whether the samples are symmetric about 0 (to :data:`SYMMETRY_ATOL`)."""
+        s = self.samples
+        return bool(np.all(np.abs(s + s[::-1]) <= SYMMETRY_ATOL))
 
     def to_json(self) -> dict[str, Any]:
         return {

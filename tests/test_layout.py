@@ -174,11 +174,14 @@ import fibertab
 from fibertab.tabulate import make_spec, tabulate, tabulate_reference, evaluate_cl, TableSpec, Tabulated
 from fibertab import plot
 import fibertab.mitsuba_plugin
+import fibertab.gl
+import sys
 from fibertab.loaders import gl, mitsuba_plugin, shading, table
 from fibertab.figures import lobes
 assert fibertab.load is table.load and fibertab.Table is table.Table
 assert fibertab.gl is gl and fibertab.shading is shading and fibertab.table is table and plot is lobes
 assert fibertab.mitsuba_plugin is mitsuba_plugin and callable(fibertab.mitsuba_plugin.register)
+assert sys.modules['fibertab.gl'] is gl and 'moderngl' not in sys.modules  # import fibertab.gl, no GL yet
 assert fibertab.get_model('hast2006').name == 'hast2006'
 assert TableSpec.__module__ == 'fibertab.tabulate.spec'
 print('ok')
@@ -206,3 +209,19 @@ def test_no_text_names_an_old_path(old):
             if old in path.read_text(encoding="utf-8", errors="replace"):
                 hits.append(str(rel))
     assert not hits, f"{old} is named in {hits}"
+
+
+#: what may stand at the top of the repository (the layout of README.md): no dumps of a tool or test
+TOP_LEVEL = {".ci", ".gitignore", "BENCHMARKS.md", "README.md", "pyproject.toml", "bench", "cli", "docs",
+             "fibertab", "kernels", "tests"}
+
+
+def test_the_top_level_holds_only_the_layout():
+    import shutil
+    import subprocess
+
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout (an sdist): nothing tracked to check")
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    top = {f.split("/", 1)[0] for f in files.splitlines() if f}
+    assert top <= TOP_LEVEL, f"unexpected at the top level: {sorted(top - TOP_LEVEL)}"

@@ -422,15 +422,16 @@ print(json.dumps({"res": res, "shared": b1.j is b2.j}))
 
 @pytest.mark.slow
 @pytest.mark.skipif(_libllvm() is None, reason="Dr.Jit's llvm variants need libLLVM 19 (apt-get install -y libllvm19)")
-def test_chi_square_of_the_sampling(small_table_path):
+def test_chi_square_of_the_sampling(small_table_path, tmp_path):
     """Mitsuba's own χ² test (mitsuba.chi2 with BSDFAdapter, 10^6 samples): sample() draws what
     pdf() says, for specular-only, diffuse-only and mixed materials at normal, oblique and
     grazing incidence, with the tangent along s and turned 30° off it, in both transport modes.
     It needs a JIT variant (llvm_ad_rgb), run in a child process as above; the JIT pdf is the
     Python loader's, and two instances share one upload."""
     env = dict(os.environ, DRJIT_LIBLLVM_PATH=_libllvm())
+    # in a folder of its own: mitsuba.chi2 dumps chi2_data.py into the working folder when a case fails
     proc = subprocess.run([sys.executable, "-c", CHI2, str(small_table_path)], capture_output=True, text=True,
-                          timeout=900, env=env)
+                          timeout=900, env=env, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     res = out["res"]

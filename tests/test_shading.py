@@ -152,7 +152,8 @@ def test_hat_weights_integrate_the_interpolant_exactly():
     x = np.linspace(-np.pi / 2, np.pi / 2, 400001)
     interp = np.interp(x, s, g)  # np.interp clamps outside, like the loaders
     for p in (0, 1, 2):
-        want = np.trapezoid(interp * np.cos(x) ** p, x)
+        y = interp * np.cos(x) ** p
+        want = 0.5 * np.sum((y[1:] + y[:-1]) * np.diff(x))  # the trapezoid rule (np.trapezoid is NumPy ≥ 2)
         assert hat_weights(s, p) @ g == pytest.approx(want, rel=1e-8)
 
 

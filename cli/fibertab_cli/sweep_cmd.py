@@ -11,9 +11,9 @@ from typing import Any
 import click
 
 from fibertab.errors import FibertabError, PlanError
+from fibertab_cli.common import CONTEXT
 from fibertab_cli.common import fail as _fail
 
-CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 #: the exit status counts failed tables up to this
 MAX_FAILED_STATUS = 100
 

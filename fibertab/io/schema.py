@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from fibertab.axes import CANONICAL_ORDER, COLUMN_AXES, HEIGHT_AXIS, ROW_AXES, STORAGE_ORDER, Axis
+from fibertab.axes import (CANONICAL_ORDER, COLUMN_AXES, FOLD_PARTNERS, HEIGHT_AXIS, ROW_AXES, STORAGE_ORDER,
+                           SYMMETRY_ATOL, Axis)
 from fibertab.errors import CorruptFileError, FormatVersionError, ParameterError
 from fibertab.models.base import SQRT3
 
@@ -34,9 +35,6 @@ MAX_AXIS_SAMPLES = 1 << 16
 #: the keys every document has (docs/FORMAT.md §5); any other key is informative and ignored
 REQUIRED_KEYS = ("model", "quantity", "pixel_type", "axes", "layout", "channels", "symmetry")
 PIXEL_TYPES = ("float32", "float16")
-#: a folded axis' partner is mirrored with it; its samples must be symmetric about 0 to this
-SYMMETRY_ATOL = 1e-12
-FOLD_PARTNERS = {"phi_l": "phi_e", "theta_l": "theta_v"}
 
 QUANTITY_DEFINITIONS = {
     "intensity": ("I = f_r · (N·L) for unit colours, the cosine-weighted value the poster computes: diffuse = I_d, "

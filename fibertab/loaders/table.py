@@ -24,7 +24,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fibertab.axes import ANGLE_AXES, HEIGHT_AXIS, Axis, locate
+from fibertab.axes import ANGLE_AXES, FOLD_PARTNERS, HEIGHT_AXIS, Axis, locate
 from fibertab.errors import CorruptFileError, ParameterError, TableFileError
 from fibertab.loaders.interpolate import LOOKUP_BLOCK, _as_pairs, _interpolate, multilinear
 from fibertab.loaders.sampling import Sampling
@@ -54,22 +54,16 @@ def _mirror(axis: Axis) -> Axis:
     return Axis(axis.name, np.concatenate([-s[::-1], s]), axis.sampling, axis.domain, False)
 
 
-def _symmetric(axis: Axis) -> bool:
-    s = axis.samples
-    return bool(np.allclose(s, -s[::-1], rtol=0, atol=1e-12))
-
-
 def unfold(data: NDArray, axes: list[Axis]) -> tuple[NDArray, list[Axis]]:
     """Undo the symmetry folding (MODEL.md §8.1) of canonical-order data ``[..., channel]``."""
     axes = list(axes)
     names = [a.name for a in axes]
-    pairs = {"phi_l": "phi_e", "theta_l": "theta_v"}  # folded axis -> the axis mirrored with it
-    for name, partner in pairs.items():
+    for name, partner in FOLD_PARTNERS.items():
         i = names.index(name)
         if not axes[i].folded:
             continue
         j = names.index(partner)
-        if not _symmetric(axes[j]):
+        if not axes[j].symmetric:
             raise CorruptFileError(f"a table folded in {name} needs {partner} samples symmetric about 0")
         mirrored = np.flip(np.flip(data, axis=i), axis=j)
         data = np.concatenate([mirrored, data], axis=i)
@@ -77,7 +71,6 @@ def unfold(data: NDArray, axes: list[Axis]) -> tuple[NDArray, list[Axis]]:
     return data, axes
 
 
-_locate = locate  # the name other modules used before
 
 
 @dataclass(eq=False)  # compared and hashed by identity (the plugin keys its uploads by table)
@@ -356,7 +349,7 @@ def _memory_bytes() -> int | None:
         return None
 
 
-PIXEL_TYPES = {"float32": np.float32, "float16": np.float16}
+DTYPES = {"float32": np.float32, "float16": np.float16}  # of schema.PIXEL_TYPES
 
 
 def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conserve_energy: bool = False) -> Table:
@@ -388,7 +381,7 @@ def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conse
         raise TableFileError(f"'{path}': the table ({shape}, {need / 2**30:.1f} GiB) needs more than half "
                              f"of this machine's {mem / 2**30:.1f} GiB of memory")
     tf = read_table(path)
-    want = PIXEL_TYPES.get(str(tf.meta.get("pixel_type")))
+    want = DTYPES.get(str(tf.meta.get("pixel_type")))
     for name, img in tf.channels.items():
         if img.dtype not in (np.float32, np.float16):
             raise CorruptFileError(f"'{path}': channel {name} holds {img.dtype} pixels; tables hold float32 or float16")

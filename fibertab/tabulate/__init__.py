@@ -29,13 +29,13 @@ from fibertab.tabulate.fast import SHARED_NODES, SQUARING_MAX, SharedNodes, fast
 from fibertab.tabulate.reference import tabulate_reference
 from fibertab.tabulate.spec import (DEFAULT_HEIGHTS, DEFAULT_PHI_E, DEFAULT_PHI_L, DEFAULT_RECIPROCAL_PHI,
                                     DEFAULT_RECIPROCAL_THETA, DEFAULT_SAMPLING, DEFAULT_THETA_L,
-                                    DEFAULT_THETA_V, PRECISIONS, QUANTITIES, SAMPLINGS, TableSpec, Tabulated,
+                                    DEFAULT_THETA_V, PRECISIONS, QUANTITIES, SCHEMES, TableSpec, Tabulated,
                                     can_mirror, make_spec, quarter_spec, storage_grid)
 
 __all__ = [
     "TableSpec", "Tabulated", "make_spec", "tabulate", "tabulate_reference", "evaluate_cl", "storage_grid",
     "can_mirror", "quarter_spec", "workspace_bytes", "kernel_defines", "fast_kernel_defines", "SharedNodes",
-    "SHARED_NODES", "QuadratureRule", "QUANTITIES", "PRECISIONS", "SAMPLINGS", "KERNELS", "SQUARING_MAX",
+    "SHARED_NODES", "QuadratureRule", "QUANTITIES", "PRECISIONS", "SCHEMES", "KERNELS", "SQUARING_MAX",
     "DEFAULT_CHUNK", "DEFAULT_SAMPLING", "DEFAULT_THETA_L", "DEFAULT_PHI_L", "DEFAULT_THETA_V", "DEFAULT_PHI_E",
     "DEFAULT_RECIPROCAL_THETA", "DEFAULT_RECIPROCAL_PHI", "DEFAULT_HEIGHTS",
 ]

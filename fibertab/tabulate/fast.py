@@ -15,7 +15,7 @@ from fibertab.models.base import Model, Params
 from fibertab.tabulate._pages import _can_populate_late, _populate, output_array
 from fibertab.tabulate.build import kernel_defines
 from fibertab.tabulate.opencl import Runtime, c_floats
-from fibertab.tabulate.spec import Progress, TableSpec, Tabulated, _symmetric
+from fibertab.tabulate.spec import Progress, TableSpec, Tabulated
 
 
 @dataclass(frozen=True)
@@ -138,7 +138,7 @@ def _symmetry(spec: TableSpec, mirror: bool) -> _Symmetry:
     def mirrorable(first: str, second: str) -> bool:
         a, b = spec.axis(first), spec.axis(second)
         return (mirror and not a.folded and not b.folded and a.count % 2 == 0
-                and _symmetric(a) and _symmetric(b))
+                and a.symmetric and b.symmetric)
 
     return _Symmetry(b=mirrorable("phi_l", "phi_e"), t=mirrorable("theta_l", "theta_v"))
 

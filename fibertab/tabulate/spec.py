@@ -33,7 +33,7 @@ DEFAULT_HEIGHTS = 23
 #: "adapted": θ axes equally spaced up to 0.001 rad short of the poles (cell centres for BRDF
 #: tables, whose values grow like 1/cos θ_L there), φ axes at Chebyshev points, dense towards
 #: the horizon; "uniform": every angle axis at cell centres. H is sampled at equal nodes either way
-SAMPLINGS = ("adapted", "uniform")
+SCHEMES = ("adapted", "uniform")
 DEFAULT_SAMPLING = "adapted"
 
 Progress = Callable[[int], None]
@@ -125,7 +125,7 @@ def make_spec(
 ) -> TableSpec:
     """A :class:`TableSpec`; resolutions left out take the ``DEFAULT_*`` values.
 
-    ``sampling`` places the angle samples (see :data:`SAMPLINGS` and :mod:`fibertab.axes`); H
+    ``sampling`` places the angle samples (see :data:`SCHEMES` and :mod:`fibertab.axes`); H
     gets ``heights`` equal nodes of [0, √3]. ``height`` fixes H (a 4-D table); ``fold`` stores
     only θ_L ≥ 0 and φ_L ≥ 0 (MODEL.md §8.1), which needs even θ_L and φ_L resolutions.
     """
@@ -134,8 +134,8 @@ def make_spec(
         params = m.params_type()
     elif isinstance(params, dict):
         params = m.params_type.from_mapping(params, model)
-    if sampling not in SAMPLINGS:
-        raise ParameterError(f"unknown sampling {sampling!r}; choose one of: {', '.join(SAMPLINGS)}")
+    if sampling not in SCHEMES:
+        raise ParameterError(f"unknown sampling {sampling!r}; choose one of: {', '.join(SCHEMES)}")
     # a reciprocal model (spec_cos) gets the same default axes for L and V, so that the table
     # keeps f(L, V) = f(V, L) between its samples too
     reciprocal = bool(getattr(params, "spec_cos", False))
@@ -166,18 +166,13 @@ class Tabulated:
     device: str
 
 
-def _symmetric(axis: Axis) -> bool:
-    s = axis.samples
-    return bool(np.allclose(s, -s[::-1], rtol=0, atol=1e-12))
-
-
 def can_mirror(spec: TableSpec) -> bool:
     """Whether the mirror symmetries of MODEL.md §8.1 let the kernel compute only θ_L > 0, φ_L > 0."""
     if spec.folded:
         return False  # a folded table stores just that quarter already
     names = ("theta_l", "phi_l", "theta_v", "phi_e")
     return (spec.axis("theta_l").count % 2 == 0 and spec.axis("phi_l").count % 2 == 0
-            and all(_symmetric(spec.axis(n)) for n in names))
+            and all(spec.axis(n).symmetric for n in names))
 
 
 def quarter_spec(spec: TableSpec) -> TableSpec:
