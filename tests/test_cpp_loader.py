@@ -22,6 +22,9 @@ from fibertab.models.base import SQRT3
 from fibertab.tabulate import make_spec, tabulate
 from format_cases import CASES, FORMAT_MD, Source, refusals
 
+#: every test here needs the loader compiled with g++ (about 10 s on 2 cores)
+pytestmark = pytest.mark.slow
+
 ROOT = FORMAT_MD.parents[1]
 HEADER = ROOT / "fibertab" / "loaders" / "cpp" / "fibertab.hpp"
 HP = 0.5 * np.pi

@@ -211,6 +211,7 @@ def _libllvm() -> str | None:
     return next((p for p in LLVM_CANDIDATES if Path(p).is_file()), None)
 
 
+@pytest.mark.slow  # an LLVM JIT render
 @pytest.mark.skipif(_libllvm() is None, reason="Dr.Jit's llvm variants need libLLVM 19 (apt-get install -y libllvm19)")
 def test_render_llvm_ad_rgb(small_table_path, tmp_path):
     """The same render with the JIT lookup (Dr.Jit gathers), in a child process: a crash of the

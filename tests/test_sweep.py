@@ -328,6 +328,7 @@ quantity = ["intensity", "brdf"]
 """
 
 
+@pytest.mark.slow  # a Dask cluster
 def test_sweep_manifest_checksums_and_export_identity(run, two_workers, tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", EPOCH)
     plan = tmp_path / "plan.toml"
@@ -386,6 +387,7 @@ def test_sweep_manifest_checksums_and_export_identity(run, two_workers, tmp_path
     assert stamps(out) == before
 
 
+@pytest.mark.slow  # a Dask cluster
 def test_bad_rows_are_recorded_and_the_others_go_on(run, two_workers, tmp_path):
     plan = tmp_path / "plan.toml"
     plan.write_text("""
@@ -423,6 +425,7 @@ fold = true            # folding needs even resolutions
         assert exrio.read_table(out / r["path"]).meta["model"]["name"] == r["model"]
 
 
+@pytest.mark.slow  # a Dask cluster
 def test_an_error_on_the_workers_fails_its_tables_only(run, two_workers, tmp_path):
     out = tmp_path / "out"
     res = run("sweep", "-o", out, "-p", "exponent=10,20", *TINY, "--device", "no-such-device",
@@ -434,6 +437,7 @@ def test_an_error_on_the_workers_fails_its_tables_only(run, two_workers, tmp_pat
     assert stamps(out) == {} and partials(out) == []
 
 
+@pytest.mark.slow  # a Dask cluster
 def test_slab_split_table_equals_the_single_machine_table(run, two_workers, tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", EPOCH)
     args = ["-p", "exponent=30", "-p", "theta_l=4", "-p", "phi_l=6", "-p", "theta_v=4", "-p", "phi_e=4",

@@ -117,6 +117,7 @@ def test_cli_errors(run, tmp_path, small_table_path):
 
 
 @pytest.mark.slow
+@pytest.mark.slow  # the whole default table against 20 000 reference points
 def test_default_export_meets_the_accuracy_targets(runtime):
     """The issue's targets for the default export: RMS error ≤ 1% of the peak (specular) and
     ≤ 0.2% (diffuse), between the samples, over uniform random points."""
