@@ -263,10 +263,8 @@ def workspace_bytes_factored(spec: FactoredSpec) -> int:
 
 
 def _mirrorable(spec: FactoredSpec, mirror: bool) -> bool:
-    from fibertab.tabulate.spec import _symmetric
-
     pl, pe = spec.axis("phi_l"), spec.axis("phi_e")
-    return mirror and pl.count % 2 == 0 and _symmetric(pl) and _symmetric(pe)
+    return mirror and pl.count % 2 == 0 and pl.symmetric and pe.symmetric
 
 
 def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any = None,
