@@ -32,6 +32,13 @@ kernel here is memory, not arithmetic: the default table's 272 MiB take about 0.
 and about 0.04 s to write (the line "output floor" below), of its whole time. Then a real
 exponent against the integer one, and a whole export: tabulation against the EXR write, which
 ZIP compression dominates."""),
+    ("Factored tables against the dense default",
+     ["bench_factored.py"],
+     """The exact θ factorisation of the Phong models (docs/FORMAT.md §13): the factored default
+(56 × 56 × 32 × 14, plus its D plane) and one of about 64 MB against the dense default, over the
+same 20 000 uniform random points and float64 reference as `fibertab validate`, and their
+tabulation times in one run (alternating; the cores are shared, so the ratios are what counts).
+tests/test_factored.py asserts the default's size and accuracy."""),
     ("The same cells, whole table, both engines",
      ["bench_export.py"],
      "Both engines tabulate every cell of one small table; the ratio and their largest difference."),

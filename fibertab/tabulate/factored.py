@@ -10,14 +10,15 @@ r = 2 cos θ_L cos θ_V / c,
 (a = 1, or Banks' compensation p; b = 1 with ``spec_cos``). A factored table stores D and
 Ĝ = G·√(1 + κ r), κ = n/4, at Chebyshev points of φ_L and φ_E, the H nodes and samples of r
 equally spaced in √r on [0, r_max], r_max = 1 + ε^(−1/n): for r > r_max, c < 1/(r − 1) < ε^(1/n)
-and the specular is below ε = 1e-6 of its peak. Why these choices (measured, bench/bench_factored.py):
+and the specular is below ε = 1e-6 of its peak. Why these choices (measured on the exact factors at 60
+random (H, φ_L, φ_E), 4000 uniform random (θ_L, θ_V) each, interpolating in r alone):
 
 * √r spacing: G changes fastest near r = 0, where the lobe of width 1/√(n r) in φ narrows from
   the whole arc; equal steps in √r resolve that. Equal steps in r err 10× more, q = r/(1 + r)
   1.5× more (RMS of the specular over uniform random directions, 24 samples).
 * Ĝ: for n r ≫ 1, G ≈ C/√(n r) (Laplace), so Ĝ tends to a constant and interpolates better
   (RMS 0.047 % instead of 0.077 % with 16 samples; κ = n/20 and κ = n do worse).
-* φ and H: the same placements as the dense default, but a lookup interpolates linearly in the
+* φ and H: the same kinds of placement as the dense default, but a lookup interpolates linearly in the
   Chebyshev angle acos(−2φ/π) (docs/FORMAT.md §13.3), in which the models' √(distance to the
   horizon) behaviour is linear, and which a shader maps without a search.
 """
@@ -36,10 +37,15 @@ from fibertab.errors import ParameterError
 from fibertab.models import get_model
 from fibertab.models.base import Model, Params, check_height
 
-#: the default resolutions of a factored table: 64 × 80 Chebyshev points of φ_L × φ_E, 23 heights,
-#: 16 samples of r (and D): 7.5 MB of float32
-FACTORED_PHI_L = 64
-FACTORED_PHI_E = 64
+#: the default resolutions of a factored table: 56 × 56 Chebyshev points of φ_L × φ_E, 32 heights,
+#: 14 samples of r (and D): 6.0 MB of float32. Chosen by bench/bench_factored.py-style runs: over
+#: 20 000 uniform random points RMS 0.13 % of the peak in both channels, max 3.4 % / 4.0 %, and
+#: a fifth of the dense default's tabulation time; the diffuse wants the heights (23 → 32 takes
+#: its RMS from 0.16 % to 0.13 %), its grazing retro-reflection kink the φ samples, the specular
+#: gains little beyond 14 r samples
+
+FACTORED_PHI_L = 56
+FACTORED_PHI_E = 56
 FACTORED_HEIGHTS = 32
 FACTORED_R = 14
 #: the specular below this fraction of its peak is dropped beyond r_max (see the module's docstring)
