@@ -428,3 +428,32 @@ def test_cli_export_info_validate(tmp_path):
     res = runner.invoke(cli, ["export", "--r-samples", "5", "-q", "-o", str(tmp_path / "b.exr")])
     assert res.exit_code == 2 and "--r-samples applies to factored tables only" in res.output
     assert not (tmp_path / "b.exr").exists()
+
+
+def test_the_factored_worked_example_is_a_real_export():
+    """docs/FORMAT.md §13.7 is what docs/make_format_example.py makes from a real `export --factored`."""
+    import importlib.util
+    import json
+
+    from format_cases import FORMAT_MD
+
+    spec = importlib.util.spec_from_file_location("make_format_example", FORMAT_MD.parent / "make_format_example.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    _, stored, _ = mod.split(FORMAT_MD.read_text(encoding="utf-8"), factored=True)
+    made = mod.example_block(factored=True)
+    assert stored.split("```json")[0] == made.split("```json")[0], "run python docs/make_format_example.py"
+    a, b = (json.loads(x.split("```json\n")[1].split("```")[0]) for x in (stored, made))
+    assert _close(a, b), "run python docs/make_format_example.py"
+    assert b["kind"] == "factored" and b["layout"]["planes"] == 4 and b["layout"]["width"] == 16
+
+
+def _close(a, b):
+    """JSON values equal, numbers to 1e-14 (sample positions may differ in the last bit between libms)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) or isinstance(b, float):
+        return math.isclose(a, b, rel_tol=1e-14, abs_tol=1e-15)
+    return a == b
