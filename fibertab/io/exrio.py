@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from fibertab._version import __version__
 from fibertab.axes import Axis
 from fibertab.errors import CorruptFileError, ForeignFileError, TableFileError
+from fibertab.io import factored_schema  # noqa: F401 - registers the factored kind's checks
 from fibertab.io.schema import JSON_ATTRIBUTE, build, dumps, loads
 
 EXR_MAGIC = b"\x76\x2f\x31\x01"

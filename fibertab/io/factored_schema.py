@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from fibertab.axes import HEIGHT_AXIS, R_AXIS, WARPS, Axis, evenly_warped
-from fibertab.io.schema import (FACTORED_FORMAT_VERSION, FORMAT_NAME, FRAME, MAX_AXIS_SAMPLES, MAX_CELLS,
+from fibertab.io.schema import (FACTORED_FORMAT_VERSION, FORMAT_NAME, FRAME, KIND_CHECKS, MAX_AXIS_SAMPLES, MAX_CELLS,
                                 MIN_AXIS_SAMPLES, PIXEL_TYPES, QUANTITY_DEFINITIONS, _integer, _need,
                                 _number, _shown, created)
 from fibertab.models.base import SQRT3
@@ -193,6 +193,9 @@ def check_factored(doc: dict[str, Any], where: str) -> dict[str, Any]:
     doc["_axes"] = parsed
     doc.setdefault("kind", "factored")
     return doc
+
+
+KIND_CHECKS["factored"] = check_factored
 
 
 def factored_cells(axes: list[Axis]) -> int:

@@ -11,7 +11,7 @@ import os
 import platform
 import sys
 from datetime import datetime, timezone
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -28,6 +28,8 @@ FACTORED_FORMAT_VERSION = 2
 #: the versions this fibertab reads
 READ_VERSIONS = (1, 2)
 KINDS = ("dense", "factored")
+#: the document checks of the kinds other than dense, by kind: kind -> check(doc, where)
+KIND_CHECKS: dict[str, Callable[[dict[str, Any], str], dict[str, Any]]] = {}
 #: the EXR header attribute that holds the JSON document
 JSON_ATTRIBUTE = "fibertab"
 #: refuse larger or deeper JSON documents before parsing them
@@ -274,10 +276,10 @@ def check(doc: Any, where: str) -> dict[str, Any]:
             f"{READ_VERSIONS[0]} to {READ_VERSIONS[-1]} only" + ("; upgrade fibertab" if version > READ_VERSIONS[-1] else ""))
     kind = doc.get("kind", "dense") if version >= FACTORED_FORMAT_VERSION else "dense"
     _need(isinstance(kind, str) and kind in KINDS, where, f"kind must be \"dense\" or \"factored\"; got {_shown(kind)}")
-    if kind == "factored":
-        from fibertab.io.factored_schema import check_factored
-
-        return check_factored(doc, where)
+    if kind != "dense":
+        # each other kind's checks live in its own module, which registers them on import
+        # (fibertab.io.factored_schema; fibertab.io.exrio imports it)
+        return KIND_CHECKS[kind](doc, where)
     for key in REQUIRED_KEYS:
         _need(key in doc, where, f"the document has no '{key}'")
     model = doc["model"]

@@ -24,8 +24,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from fibertab.axes import HEIGHT_AXIS, R_AXIS, THETA_INSET, Axis, index_coordinate, warp
 from fibertab.errors import ParameterError
+from fibertab.loaders.base import CHANNELS, TableBase
+from fibertab.loaders.dense import Table
 from fibertab.loaders.interpolate import LOOKUP_BLOCK, multilinear
-from fibertab.loaders.table import CHANNELS, Table, TableBase
 
 HALF_PI = 0.5 * math.pi
 #: a brdf lookup divides by cos θ_L' cos φ_L', θ_L' clamped to |θ_L'| ≤ π/2 − this (docs/FORMAT.md §13.4)

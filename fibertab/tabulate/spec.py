@@ -10,8 +10,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from fibertab.axes import (ANGLE_AXES, HEIGHT_AXIS, THETA_INSET, Axis, angle_axis,
-                           chebyshev_axis, height_axis, inset_axis)
+from fibertab.axes import (ANGLE_AXES, HEIGHT_AXIS, THETA_INSET, Axis, angle_axis, chebyshev_axis, height_axis, inset_axis, R_AXIS, sqrt_axis)
 from fibertab.errors import ParameterError
 from fibertab.models import get_model
 from fibertab.models.base import Model, Params, check_height
@@ -134,8 +133,6 @@ def make_spec(
     only θ_L ≥ 0 and φ_L ≥ 0 (MODEL.md §8.1), which needs even θ_L and φ_L resolutions.
     """
     if factored:
-        from fibertab.tabulate.factored import make_factored_spec
-
         for name, value in (("theta_l", theta_l), ("theta_v", theta_v)):
             if value is not None:
                 raise ParameterError(f"a factored table has no {name} axis (θ enters analytically); drop {name}")
@@ -173,6 +170,168 @@ def make_spec(
     if m.has_height and height is None:
         axes.append(height_axis(DEFAULT_HEIGHTS if heights is None else heights))
     return TableSpec(model, params, tuple(axes), quantity, precision, height)
+
+
+# --- factored tables (docs/FORMAT.md §13; host side: fibertab.tabulate.factored) -----------------
+
+#: the default resolutions of a factored table: 56 × 56 Chebyshev points of φ_L × φ_E, 32 heights,
+#: 14 samples of r (and D): 6.0 MB of float32. Chosen by bench/bench_factored.py-style runs: over
+#: 20 000 uniform random points RMS 0.13 % of the peak in both channels, max 3.4 % / 4.0 %, and
+#: a fifth of the dense default's tabulation time; the diffuse wants the heights (23 → 32 takes
+#: its RMS from 0.16 % to 0.13 %), its grazing retro-reflection kink the φ samples, the specular
+#: gains little beyond 14 r samples
+
+FACTORED_PHI_L = 56
+FACTORED_PHI_E = 56
+FACTORED_HEIGHTS = 32
+FACTORED_R = 14
+#: the specular below this fraction of its peak is dropped beyond r_max (see the module's docstring)
+R_EPSILON = 1e-6
+#: r_max for exponents so small that 1 + ε^(−1/n) is huge
+R_CAP = 1e4
+#: κ = this · n in Ĝ = G·√(1 + κ r)
+KAPPA_PER_EXPONENT = 0.25
+#: what a factored table's D and G planes are called in the file's layout (docs/FORMAT.md §13)
+PLANE_D = "D"
+
+
+def r_max(exponent: float) -> float:
+    """The largest r sample: 1 + ε^(−1/n), at most :data:`R_CAP` (and 2, the specular cone's
+    largest r, at least)."""
+    if exponent <= 0.0:
+        return R_CAP
+    return float(min(R_CAP, max(2.0, 1.0 + R_EPSILON ** (-1.0 / exponent))))
+
+
+def refuse_unfactored(model: Model, params: Params) -> None:
+    """One line saying why a model's table does not factor (the Blinn lobe), or nothing."""
+    if getattr(params, "lobe", "phong") == "blinn":
+        raise ParameterError("a Blinn lobe does not factor: its peak φ_h moves with θ_L and θ_V "
+                             "(MODEL.md §8.5); export a dense table (drop --factored) or use lobe=phong")
+
+
+@dataclass(frozen=True)
+class FactoredSpec:
+    """What to tabulate for a factored table: a model with its parameters, the axes
+    (φ_L, φ_E[, H], r), the quantity and precision, and the factors' constants."""
+
+    model: str
+    params: Params
+    axes: tuple[Axis, ...]
+    quantity: str = "intensity"
+    precision: str = "float"
+    fixed_height: float | None = None
+    kappa: float = 0.0
+    kind: str = field(default="factored", init=False)
+
+    def __post_init__(self) -> None:
+        model = get_model(self.model)
+        if not isinstance(self.params, model.params_type):
+            raise ParameterError(f"{self.model} takes {model.params_type.__name__} parameters")
+        refuse_unfactored(model, self.params)
+        if self.quantity not in QUANTITIES:
+            raise ParameterError(f"unknown quantity {self.quantity!r}; choose one of: {', '.join(QUANTITIES)}")
+        if self.precision not in PRECISIONS:
+            raise ParameterError(f"unknown precision {self.precision!r}; choose one of: {', '.join(PRECISIONS)}")
+        names = tuple(a.name for a in self.axes)
+        expected = ("phi_l", "phi_e") + ((HEIGHT_AXIS,) if model.has_height and self.fixed_height is None
+                                         else ()) + (R_AXIS,)
+        if names != expected:
+            raise ParameterError(f"a factored {self.model} table has the axes {expected}; got {names}")
+        if self.fixed_height is not None:
+            if not model.has_height:
+                raise ParameterError(f"model {self.model} has no topology height H to fix")
+            object.__setattr__(self, "fixed_height", check_height(self.fixed_height))
+
+    @property
+    def model_obj(self) -> Model:
+        return get_model(self.model)
+
+    def axis(self, name: str) -> Axis:
+        for a in self.axes:
+            if a.name == name:
+                return a
+        raise KeyError(name)
+
+    @property
+    def has_height_axis(self) -> bool:
+        return any(a.name == HEIGHT_AXIS for a in self.axes)
+
+    @property
+    def heights(self) -> NDArray[np.float64]:
+        if self.has_height_axis:
+            return self.axis(HEIGHT_AXIS).samples
+        return np.array([self.fixed_height if self.fixed_height is not None else 0.0])
+
+    @property
+    def exponent(self) -> float:
+        return float(getattr(self.params, "exponent"))
+
+    @property
+    def powers(self) -> tuple[float, float]:
+        """(a, b): the powers of cos θ_L of the diffuse and specular factors."""
+        return self.model_obj.factor_powers(self.params)
+
+    @property
+    def storage_shape(self) -> tuple[int, int, int, int]:
+        """(n_H, n_φL, n_planes, n_φE) in the order the values are stored; plane 0 is D,
+        plane 1 + j is Ĝ at r_j."""
+        return (self.heights.size, self.axis("phi_l").count, 1 + self.axis(R_AXIS).count,
+                self.axis("phi_e").count)
+
+    @property
+    def cells(self) -> int:
+        return math.prod(self.storage_shape)
+
+    @property
+    def image_shape(self) -> tuple[int, int]:
+        """(height, width) of the EXR image: rows (H, φ_L), columns (plane, φ_E)."""
+        nh, npl, npn, npe = self.storage_shape
+        return nh * npl, npn * npe
+
+    @property
+    def nbytes(self) -> int:
+        return self.cells * np.dtype(self.dtype).itemsize
+
+    @property
+    def dtype(self) -> type:
+        return PRECISIONS[self.precision]
+
+    @property
+    def folded(self) -> tuple[str, ...]:
+        return ()
+
+
+def make_factored_spec(
+    model: str = "hast2006", params: Params | dict | None = None, *,
+    phi_l: int | None = None, phi_e: int | None = None, heights: int | None = None,
+    height: float | None = None, r_samples: int | None = None,
+    quantity: str = "intensity", precision: str = "float",
+) -> FactoredSpec:
+    """A :class:`FactoredSpec`; resolutions left out take the ``FACTORED_*`` values.
+
+    banks1994 tables hold constant factors (D = G = 1, its formulas are closed) on the smallest
+    grid, 2 samples per axis, whatever the resolutions asked for.
+    """
+    m = get_model(model)
+    if params is None:
+        params = m.params_type()
+    elif isinstance(params, dict):
+        params = m.params_type.from_mapping(params, model)
+    refuse_unfactored(m, params)
+    n = float(getattr(params, "exponent"))
+    if m.tile_segments == (0, 0):  # closed form: nothing varies
+        phi_l = phi_e = r_samples = 2
+        heights = None
+        kappa = 0.0
+    else:
+        kappa = KAPPA_PER_EXPONENT * n
+    axes = [chebyshev_axis("phi_l", FACTORED_PHI_L if phi_l is None else phi_l),
+            chebyshev_axis("phi_e", FACTORED_PHI_E if phi_e is None else phi_e)]
+    if m.has_height and height is None:
+        axes.append(height_axis(FACTORED_HEIGHTS if heights is None else heights))
+    axes.append(sqrt_axis(R_AXIS, FACTORED_R if r_samples is None else r_samples, r_max(n)))
+    return FactoredSpec(model, params, tuple(axes), quantity, precision, height, kappa)
 
 
 @dataclass
