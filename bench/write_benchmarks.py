@@ -35,7 +35,7 @@ ZIP compression dominates."""),
     ("Factored tables against the dense default",
      ["bench_factored.py"],
      """The exact θ factorisation of the Phong models (docs/FORMAT.md §13): the factored default
-(56 × 56 × 32 × 14, plus its D plane) and one of about 64 MB against the dense default, over the
+(56 × 64 × 30 × 14, plus its D plane) and one of about 64 MB against the dense default, over the
 same 20 000 uniform random points and float64 reference as `fibertab validate`, and their
 tabulation times in one run (alternating; the cores are shared, so the ratios are what counts).
 tests/test_factored.py asserts the default's size and accuracy."""),

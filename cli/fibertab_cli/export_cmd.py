@@ -54,7 +54,7 @@ class _Terminated(BaseException):
               help="Store only θ_L ≥ 0 and φ_L ≥ 0 (exact mirror symmetries; needs even resolutions).")
 @click.option("--factored", is_flag=True,
               help="Write a factored table (docs/FORMAT.md §13): the exact θ factorisation of a Phong model, D(φ_L, "
-                   "φ_E, H) and G(φ_L, φ_E, H, r); about 47x smaller and more accurate than the dense default. "
+                   "φ_E, H) and G(φ_L, φ_E, H, r); about 44x smaller and more accurate than the dense default. "
                    "Not for --lobe blinn.")
 @click.option("--r-samples", "r_samples", type=int, metavar="N",
               help="Samples of r of a factored table.  [default: 14]")
@@ -81,7 +81,7 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
     (Chebyshev points, dense towards the horizon) in (−90°, 90°) and, for hast2006, the
     height H (nodes of [0, √3]); its header describes it completely (see `fibertab info`).
     With --factored it holds instead the θ-free factors D and G of a Phong model on
-    (φ_L, φ_E[, H], r), 56 x 56 [x 32] x 14 by default (6.0 MB), from which every lookup
+    (φ_L, φ_E[, H], r), 56 x 64 [x 30] x 14 by default (6.5 MB), from which every lookup
     rebuilds the exact θ dependence.
     The written path is printed on stdout. Before any work, the output is checked (writable,
     not an existing file without --force) and so is the memory the export needs: about the

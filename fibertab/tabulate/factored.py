@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fibertab.axes import R_AXIS
+from fibertab.models.base import SQRT3
 # the spec of a factored table lives with the dense one's (what to tabulate); re-exported here
 from fibertab.tabulate.spec import (FACTORED_HEIGHTS, FACTORED_PHI_E, FACTORED_PHI_L,  # noqa: F401
                                     FACTORED_R, KAPPA_PER_EXPONENT, R_CAP, R_EPSILON, FactoredSpec,
@@ -115,7 +116,8 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
                       mirror: bool = True) -> FactoredTabulated:
     """The factors of ``spec`` on an OpenCL device (kernels/ft_factored.h after ft_tab.h's setup
     passes). With ``mirror`` (B → −B, MODEL.md §8.1: D and G are even in (φ_L, φ_E) together)
-    only φ_L > 0 is computed where the φ axes are symmetric with an even φ_L count.
+    only φ_L > 0 is computed where the φ axes are symmetric with an even φ_L count, and the slice
+    H = √3 is copied from H = 0 (the same profile, MODEL.md §5.4).
     ``progress(values_done)`` is called after each batch. banks1994's factors are 1 (its
     formulas are closed): no kernel runs."""
     import pyopencl as cl
@@ -142,7 +144,12 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
     hdr_floats = 6 + 2 * n_arcs  # ft_tab.h FT_HDR
     sym = _mirrorable(spec, mirror)
     i_pl = np.arange(npl // 2, npl) if sym else np.arange(npl)
-    H, PL, PE = (g.ravel().astype(np.int32) for g in np.meshgrid(np.arange(nh), i_pl, np.arange(npe), indexing="ij"))
+    # H = √3 is the same profile as H = 0 (MODEL.md §5.4): its slice is a copy, not computed
+    hs_all = spec.heights
+    same_ends = mirror and nh > 2 and hs_all[0] == 0.0 and abs(hs_all[-1] - SQRT3) < 1e-12
+    n_comp = nh - 1 if same_ends else nh
+    H, PL, PE = (g.ravel().astype(np.int32)
+                 for g in np.meshgrid(np.arange(n_comp), i_pl, np.arange(npe), indexing="ij"))
     n_tri = H.size
     f32 = np.float32
     r = spec.axis(R_AXIS).samples
@@ -200,6 +207,10 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
                 progress(count * n_planes * (2 if sym else 1))
         cl.enqueue_copy(rt.queue, out, b_out)
         rt.queue.finish()
+        if same_ends:
+            out[-1] = out[0]
+            if progress is not None:
+                progress(out[-1].size)
     except cl.Error as exc:
         raise KernelError(f"the {model.name} factored tabulation kernel failed on {rt.info.name}: {exc}") from None
     finally:

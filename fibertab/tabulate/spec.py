@@ -174,16 +174,15 @@ def make_spec(
 
 # --- factored tables (docs/FORMAT.md §13; host side: fibertab.tabulate.factored) -----------------
 
-#: the default resolutions of a factored table: 56 × 56 Chebyshev points of φ_L × φ_E, 32 heights,
-#: 14 samples of r (and D): 6.0 MB of float32. Chosen by bench/bench_factored.py-style runs: over
-#: 20 000 uniform random points RMS 0.13 % of the peak in both channels, max 3.4 % / 4.0 %, and
-#: a fifth of the dense default's tabulation time; the diffuse wants the heights (23 → 32 takes
-#: its RMS from 0.16 % to 0.13 %), its grazing retro-reflection kink the φ samples, the specular
-#: gains little beyond 14 r samples
-
+#: the default resolutions of a factored table: 56 × 64 Chebyshev points of φ_L × φ_E, 30 heights,
+#: 14 samples of r (and D): 6.5 MB of float32. Chosen by bench/bench_factored.py-style runs on three
+#: sets of 20 000 uniform random points: RMS ≤ 0.14 % of the peak in both channels, max ≤ 4.4 %,
+#: and about a fifth of the dense default's tabulation time. The diffuse wants heights (23 → 30
+#: takes its RMS from 0.16 % to 0.13 %) and φ samples for its grazing retro-reflection kink, the
+#: specular φ_E samples at grazing view (56 of them err by 7 % there), and little beyond 14 r samples
 FACTORED_PHI_L = 56
-FACTORED_PHI_E = 56
-FACTORED_HEIGHTS = 32
+FACTORED_PHI_E = 64
+FACTORED_HEIGHTS = 30
 FACTORED_R = 14
 #: the specular below this fraction of its peak is dropped beyond r_max (see the module's docstring)
 R_EPSILON = 1e-6
