@@ -98,8 +98,12 @@ class FactoredTable(TableBase):
 
     @property
     def peaks(self) -> NDArray[np.float64]:
-        """The largest diffuse factor and the largest Ĝ at r = r_0 (the specular's largest value
-        on the cone θ_V = −θ_L, reached towards grazing θ)."""
+        """The largest value of each channel, (diffuse, specular): of an intensity table the largest
+        D and the largest Ĝ at r = 0 (the specular's supremum, on the cone θ_V = −θ_L towards grazing
+        θ); of a brdf table, which grows towards the poles, the largest on :meth:`sampling_table`
+        (its θ samples at cell centres, as a dense brdf table's)."""
+        if self.quantity == "brdf":
+            return self.sampling_table().peaks
         return np.array([float(self.values[..., 0].max()), float(self.values[..., 1].max())])
 
     # --- lookups -------------------------------------------------------------------------

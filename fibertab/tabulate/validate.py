@@ -199,6 +199,10 @@ def factored_sample_points(table: Any, count: int, rng: np.random.Generator) -> 
     idx = np.stack(np.unravel_index(flat, dims), axis=-1) if flat.size else np.zeros((0, len(dims)), np.intp)
     corners = np.array(list(np.ndindex(*(2,) * len(dims)))) * (np.array(dims) - 1)
     idx = np.unique(np.concatenate([idx, corners]), axis=0)
+    if table.quantity == "brdf":
+        # a brdf lookup clamps θ_L to 0.001 rad short of the poles (docs/FORMAT.md §13.1): r = 0, the
+        # pole itself, is no node it can look up exactly
+        idx = idx[idx[:, -1] > 0]
     x = [a.samples[idx[:, k]] for k, a in enumerate(table.axes)]
     r = x[-1]
     with np.errstate(divide="ignore", invalid="ignore"):
