@@ -457,3 +457,14 @@ def _close(a, b):
     if isinstance(a, float) or isinstance(b, float):
         return math.isclose(a, b, rel_tol=1e-14, abs_tol=1e-15)
     return a == b
+
+
+@pytest.mark.parametrize("quantity", ["intensity", "brdf"])
+def test_validate_accepts_a_sound_factored_table(quantity, runtime):
+    from fibertab.tabulate.factored import tabulate_factored
+    from fibertab.tabulate.validate import validate
+
+    spec = make_factored_spec("hast2006", phi_l=12, phi_e=12, heights=4, r_samples=6, quantity=quantity)
+    rep = validate(from_tabulated(tabulate_factored(spec, runtime)), points=400, samples=300)
+    assert rep.matches_header, rep.mismatches()
+    assert rep.axis_names == ["theta_l", "phi_l", "theta_v", "phi_e", "H"]
