@@ -10,6 +10,8 @@ The tabulation path, top-down:
   :mod:`fibertab.tabulate.direct` (every cell from scratch, kernels/ft_entry.h, and
   :func:`evaluate_cl` at arbitrary points), with :mod:`fibertab.tabulate.build` (the build options
   and quadrature rule they share) and :mod:`fibertab.tabulate._pages` (their output arrays);
+* :mod:`fibertab.tabulate.factored`: factored tables (docs/FORMAT.md §13): the float64 factors and
+  the host side of kernels/ft_factored.h (their :class:`FactoredSpec` is in :mod:`~fibertab.tabulate.spec`);
 * :mod:`fibertab.tabulate.opencl`: devices, contexts and program builds.
 
 Beside it: :mod:`fibertab.tabulate.reference` (the float64 tabulation), :mod:`fibertab.tabulate.validate`
@@ -25,12 +27,14 @@ from __future__ import annotations
 from fibertab.tabulate.build import QuadratureRule, kernel_defines
 from fibertab.tabulate.direct import DEFAULT_CHUNK, evaluate_cl
 from fibertab.tabulate.engine import KERNELS, tabulate, workspace_bytes
+from fibertab.tabulate.factored import FactoredTabulated, reference_factors, tabulate_factored
 from fibertab.tabulate.fast import SHARED_NODES, SQUARING_MAX, SharedNodes, fast_kernel_defines
 from fibertab.tabulate.reference import tabulate_reference
 from fibertab.tabulate.spec import (DEFAULT_HEIGHTS, DEFAULT_PHI_E, DEFAULT_PHI_L, DEFAULT_RECIPROCAL_PHI,
                                     DEFAULT_RECIPROCAL_THETA, DEFAULT_SAMPLING, DEFAULT_THETA_L,
-                                    DEFAULT_THETA_V, PRECISIONS, QUANTITIES, SCHEMES, TableSpec, Tabulated,
-                                    can_mirror, make_spec, quarter_spec, storage_grid)
+                                    DEFAULT_THETA_V, PRECISIONS, QUANTITIES, SCHEMES, FactoredSpec, TableSpec,
+                                    Tabulated, can_mirror, make_factored_spec, make_spec, quarter_spec,
+                                    storage_grid)
 
 __all__ = [
     "TableSpec", "Tabulated", "make_spec", "tabulate", "tabulate_reference", "evaluate_cl", "storage_grid",
@@ -38,4 +42,5 @@ __all__ = [
     "SHARED_NODES", "QuadratureRule", "QUANTITIES", "PRECISIONS", "SCHEMES", "KERNELS", "SQUARING_MAX",
     "DEFAULT_CHUNK", "DEFAULT_SAMPLING", "DEFAULT_THETA_L", "DEFAULT_PHI_L", "DEFAULT_THETA_V", "DEFAULT_PHI_E",
     "DEFAULT_RECIPROCAL_THETA", "DEFAULT_RECIPROCAL_PHI", "DEFAULT_HEIGHTS",
+    "FactoredSpec", "FactoredTabulated", "make_factored_spec", "tabulate_factored", "reference_factors",
 ]
