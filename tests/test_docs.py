@@ -197,6 +197,41 @@ def test_section_11_quotes_exactly_what_test_reference_asserts():
     assert set(names) <= set(model_doc()["rows"]), set(names) - set(model_doc()["rows"])
 
 
+FORMAT = ROOT / "docs" / "FORMAT.md"
+# "FORMAT.md §12", "FORMAT.md 9", "FORMAT.md's §8"
+FORMAT_CITE = re.compile(r"FORMAT\.md(?:'s)?[ \t]*(?:§\s?)?(\d{1,2})(?![\d.])")
+#: words of a citing line that say what the cited section is about, and that section's heading word
+FORMAT_TOPICS = {"shading": "shading", "f_r": "shading", "refus": "refusals", "lookup": "lookups",
+                 "fold": "symmetry"}
+
+
+def test_format_md_citations_name_the_section_of_their_topic():
+    """A citation of FORMAT.md by number names a section that exists, and a line about shading
+    (or refusals, lookups, folding) cites the section of that name."""
+    headings = {m.group(1): m.group(2).lower() for m in
+                re.finditer(r"^## (\d+)\.\s+(.*)$", FORMAT.read_text(encoding="utf-8"), re.MULTILINE)}
+    assert headings.get("12", "").startswith("shading"), headings
+    wrong, seen = [], 0
+    for path in sources():
+        if path.suffix not in CODE_SUFFIXES and path.suffix not in {".hpp", ".cpp"}:
+            continue
+        for n, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+            for m in FORMAT_CITE.finditer(line):
+                seen += 1
+                where = f"{path.relative_to(ROOT)}:{n}: {line.strip()}"
+                heading = headings.get(m.group(1))
+                if heading is None:
+                    wrong.append(f"{where} -> no section {m.group(1)}")
+                    continue
+                # the words just before the citation (within its clause) say what it is cited for
+                before = line[:m.start()].lower().rsplit(";", 1)[-1]
+                topics = {want for word, want in FORMAT_TOPICS.items() if word in before}
+                if len(topics) == 1 and topics.pop() not in heading:
+                    wrong.append(f"{where} -> §{m.group(1)} is {heading!r}")
+    assert seen >= 10
+    assert not wrong, "\n".join(wrong)
+
+
 def test_section_3_3_lemma_one_cut_per_occluder(rng):
     """Sampled directly, the facing points a non-overlapping circle occludes form one interval
     that reaches an end of the facing range, and ft_visible_arc's cut is its end."""

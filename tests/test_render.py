@@ -231,6 +231,28 @@ def test_exr_holds_the_linear_grid(result, tmp_path):
         image.write_exr(tmp_path / "bad.exr", grid[..., :2])
 
 
+def test_the_header_states_the_radiance_the_render_computes(scene, tmp_path):
+    """The EXR header's (and the module docstring's) formula is the shading the pixels hold:
+    with I_d = 0.5 and I_s = 0.25 on every hit, a covered pixel is E (k_d/π I_d + k_s I_s) + ambient k_d."""
+    import OpenEXR
+
+    def constant(light, view, H):
+        return np.tile([0.5, 0.25], (len(light), 1))
+
+    s = scene.settings
+    result = rd.render(scene, {m: constant for m in rd.MODELS_NEEDED}, rows=rd.ROWS[:1])
+    kd, ks = np.asarray(s.diffuse), np.asarray(s.specular)
+    want = s.light_intensity * (kd / np.pi * 0.5 + ks * 0.25) + s.ambient * kd
+    covered = scene.hits.mask.all(axis=-1)
+    np.testing.assert_allclose(result.image[0, 0][covered], np.broadcast_to(want, (int(covered.sum()), 3)),
+                               rtol=1e-12)
+    assert rd.RADIANCE == "E (k_d/π I_d + k_s I_s) + ambient k_d"
+    path = image.write_exr(tmp_path / "grid.exr", result.grid(), attributes=rd.exr_attributes(result, {}))
+    doc = json.loads(OpenEXR.File(str(path), header_only=True).header()["fibertab:render"])
+    assert doc["radiance"].startswith(rd.RADIANCE + ",")
+    assert "E·(k_d/π I_d + k_s I_s) + ambient·k_d" in rd.__doc__
+
+
 def test_png_figure_shows_the_panels_and_labels(result, tmp_path):
     from PIL import Image
 

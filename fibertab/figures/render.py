@@ -12,9 +12,9 @@ under two lighting conditions. This module renders that grid from fibertab's own
   :class:`TableShader` looks them up in a :class:`~fibertab.loaders.table.Table` through
   :meth:`~fibertab.loaders.table.Table.eval`, the path a user's renderer takes, and
   :class:`DirectShader` evaluates the model itself (its OpenCL kernel or the NumPy reference);
-* :func:`render` shades every panel: radiance = E·(k_d I_d + k_s I_s) + ambient·k_d per
-  colour channel (MODEL.md §7: the intensities already hold the cosine), averaged over each
-  pixel's rays;
+* :func:`render` shades every panel: radiance = E·(k_d/π I_d + k_s I_s) + ambient·k_d per
+  colour channel (:data:`RADIANCE`; docs/FORMAT.md §12, k_d the fibres' albedo; the intensities
+  already hold the cosine, MODEL.md §7), averaged over each pixel's rays;
 * :func:`fibertab.figures.figure.figure` lays the panels out at one exposure for every row (the brightest pixel just
   below white), then the difference rows (:data:`DIFFERENCES`: varying topology minus
   Poulin–Fournier, map minus no map) in diverging false colours with their scales, with the
@@ -59,7 +59,7 @@ from fibertab.tabulate.bounds import error_table, interpolation_error
 __all__ = [
     "ROWS", "MODELS_NEEDED", "DEFAULT_LIGHTS", "Row", "Settings", "Scene", "Shader", "TableShader",
     "DirectShader", "Render", "RowDifference", "export_tables", "check_tables", "render", "compare",
-    "error_bound", "row_notes", "exr_attributes",
+    "error_bound", "row_notes", "exr_attributes", "RADIANCE",
 ]
 
 Array = NDArray[np.float64]
@@ -86,6 +86,10 @@ ROWS: tuple[Row, ...] = (
 )
 #: the tables the figure needs, one per model
 MODELS_NEEDED: tuple[str, ...] = ("banks1994", "poulin1990", "hast2006")
+
+#: what every pixel of a render is, as the module docstring and every ``--exr`` header say it:
+#: the one shading convention (fibertab.loaders.shading.shade, docs/FORMAT.md §12) times the light
+RADIANCE = "E (k_d/π I_d + k_s I_s) + ambient k_d"
 
 #: light directions in view space (x right, y up, z towards the viewer): upper left front, and
 #: low from the right, so that the highlight crosses the inner side where the topology climbs
@@ -372,7 +376,7 @@ def render(scene: Scene, shaders: Mapping[str, Shader], rows: Sequence[Row] = RO
                 values[sl] = shader(light[sl], view[sl], H[sl])
                 if progress is not None:
                     progress(min(chunk, hits.count - a))
-            # radiance = E (k_d/π I_d + k_s I_s) + ambient k_d  (fibertab.loaders.shading.shade, FORMAT.md §12)
+            # RADIANCE: E (k_d/π I_d + k_s I_s) + ambient k_d  (fibertab.loaders.shading.shade, FORMAT.md §12)
             rgb = s.light_intensity * shade(values[:, :1], values[:, 1:], kd, ks) + s.ambient * kd
             image[i, j] = hits.resolve(rgb, s.background)
     return Render(s, tuple(rows), image, scene)
@@ -461,7 +465,7 @@ def exr_attributes(result: Render, sources: Mapping[str, str], extra: Mapping[st
         "what": "fibertab render: a fibre-wound torus shaded four ways (A. Hast, Topology maps, Figures 6/7)",
         "layout": {"rows": [r.key for r in result.rows], "columns": [f"light {j + 1}" for j in range(nc)],
                    "panel": [w, h], "gap": 0},
-        "radiance": "E (k_d I_d + k_s I_s) + ambient k_d, linear, per pixel averaged over samples^2 rays",
+        "radiance": f"{RADIANCE}, linear, per pixel averaged over samples^2 rays",
         "settings": result.settings.as_dict(),
         "sources": dict(sources),
         **dict(extra or {}),

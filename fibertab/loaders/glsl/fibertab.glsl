@@ -16,7 +16,7 @@
 //   ...
 //   vec3 colour = E * ft_shade_world(L, V, tangent, normal, ft_effective_height(H, texel), kd, ks);
 //
-// Shading (docs/FORMAT.md 9, the same in every fibertab loader): f_r (N.L) = kd/pi I_d + ks I_s,
+// Shading (docs/FORMAT.md §12, the same in every fibertab loader): f_r (N.L) = kd/pi I_d + ks I_s,
 // with (I_d, I_s) = f (N.L) per channel; times the irradiance E of a distant light it is the
 // reflected radiance. kd is the albedo of the fibres' Lambertian surface, ks the specular colour.
 
@@ -132,7 +132,7 @@ vec2 ft_intensities(vec3 L, vec3 V, float H)
     return ft_brdf == 1 ? ds * max(L.z, 0.0) : ds;
 }
 
-// f_r (N.L) = kd/pi I_d + ks I_s: the reflected radiance per unit irradiance (docs/FORMAT.md 9).
+// f_r (N.L) = kd/pi I_d + ks I_s: the reflected radiance per unit irradiance (docs/FORMAT.md §12).
 vec3 ft_shade(vec3 L, vec3 V, float H, vec3 kd, vec3 ks)
 {
     vec2 ds = ft_intensities(L, V, H);
