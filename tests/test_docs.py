@@ -232,6 +232,44 @@ def test_format_md_citations_name_the_section_of_their_topic():
     assert not wrong, "\n".join(wrong)
 
 
+def _sentences(text: str) -> list[str]:
+    return re.split(r"(?<=[.;])\s+(?=[A-Z*`(])", re.sub(r"\s+", " ", text))
+
+
+def test_what_render_computes_is_stated_with_k_d_over_pi():
+    """Wherever the docs say what `fibertab render` computes, it is the shading of FORMAT.md §12,
+    E (k_d/π I_d + k_s I_s) (fibertab.figures.render.RADIANCE), never the poster's k_d I_d."""
+    from fibertab.figures.render import RADIANCE
+
+    assert "k_d/π I_d" in RADIANCE
+    said = 0
+    for path in (MODEL, FORMAT, ROOT / "README.md", ROOT / "fibertab" / "figures" / "render.py"):
+        for s in _sentences(path.read_text(encoding="utf-8")):
+            if re.search(r"`?(fibertab )?render`?|renderer", s) and re.search(r"k_d ?/ ?π|k_d\)? ?I_d", s):
+                said += 1
+                assert not re.search(r"\(k_d I_d", s), f"{path.name}: {s}"
+    assert said >= 2
+
+
+def test_the_torus_default_topology_is_a_stated_decision():
+    """The torus' default rule (fibertab render --topology) is a row of §12 that names its
+    alternative, β = 60°·s, and §6.2 points to that row."""
+    from fibertab.figures.render import Settings
+    from fibertab_cli.render_cmd import command
+
+    choices = next(p for p in command.params if p.name == "topology").type.choices
+    default = Settings().topology
+    other = [c for c in choices if c != default]
+    assert default == "geometric" and other == ["linear"]
+    row = next((r for r in model_doc()["rows"].values() if "torus" in r.split("|")[2] and "default" in r), None)
+    assert row is not None, "no decision of §12 about the torus' default topology rule"
+    ident, question, choice, why, alternative = (c.strip() for c in row.strip("|").split("|")[:5])
+    assert f"`{default}`" in choice and "cos β = 2^k c" in choice
+    assert f"`{other[0]}`" in alternative and "β = 60°·s" in alternative
+    assert why
+    assert f"decision, {ident}" in section_text("6")
+
+
 def test_section_3_3_lemma_one_cut_per_occluder(rng):
     """Sampled directly, the facing points a non-overlapping circle occludes form one interval
     that reaches an end of the facing range, and ft_visible_arc's cut is its end."""

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from fibertab.models import MODELS
-from fibertab.models._ft import Arc, Dirs, ft_F, ft_visible_arc
+from fibertab.models._ft import Arc, Dirs, ft_F, ft_visible_arc, ft_visible_floor
 from fibertab.models.banks1994 import Banks1994Params
 from fibertab.models.hast2006 import Hast2006Params, profile
 from fibertab.models.poulin1990 import Poulin1990Params
+from fibertab.models.poulin1990 import profile as poulin_profile
 
 M1, M2, M3 = MODELS["banks1994"], MODELS["poulin1990"], MODELS["hast2006"]
 SQRT3 = math.sqrt(3.0)
@@ -152,7 +153,7 @@ def test_S10_diffuse_independent_of_theta():
     assert d1 == pytest.approx(0.591211, abs=TOL) and d2 == pytest.approx(0.591211, abs=TOL)
 
 
-@pytest.mark.parametrize("H, middle_only", [(0.0, 0.785398), (1.0, 0.901561), (1.7, 0.999523)])
+@pytest.mark.parametrize("H, middle_only", [(0.0, 0.785398), (1.0, 0.901602), (1.7, 0.999522)])
 def test_S11_full_tile_is_not_the_middle_only_variant(H, middle_only):
     # the discriminating variant: integrate the low fibre alone, normalised by its own visible width
     arcs, _ = profile(np.array([H]))
@@ -161,9 +162,9 @@ def test_S11_full_tile_is_not_the_middle_only_variant(H, middle_only):
     a, b = ft_visible_arc(low, zero)
     J = ft_F(b, zero, zero) - ft_F(a, zero, zero)
     G = np.sin(b) - np.sin(a)
-    # MODEL.md quotes these to ~1e-4 (0.901561 at H = 1, where the closed form below gives
-    # 0.901602): S11 is the rejected variant, kept only to tell the two readings apart
-    assert float(J[0] / G[0]) == pytest.approx(middle_only, abs=1e-4)
+    # S11 is the rejected variant, kept only to tell the two readings apart; its literals are
+    # those of the closed form of MODEL.md §5.6
+    assert float(J[0] / G[0]) == pytest.approx(middle_only, abs=TOL)
     phi0 = math.asin(2 * math.cos(math.asin(H / 2)) - 1)
     assert float(J[0] / G[0]) == pytest.approx((phi0 + math.sin(phi0) * math.cos(phi0)) / (2 * math.sin(phi0)), abs=1e-12)
     full = float(M3.evaluate(0, 0, 0, 0, H)[0])
@@ -171,9 +172,25 @@ def test_S11_full_tile_is_not_the_middle_only_variant(H, middle_only):
         assert abs(full - middle_only) > 0.05
 
 
+def visible_width(arcs, floors, phi_e: float) -> float:
+    """Σ∫_𝒱 cos(φ − φ_E) over one period: the arcs' and the floor's parts seen from φ_E (identity (3.2))."""
+    pe = np.array([phi_e])
+    total = 0.0
+    for arc in arcs:
+        a, b = ft_visible_arc(arc, pe)
+        if b[0] > a[0]:
+            total += math.sin(b[0] - phi_e) - math.sin(a[0] - phi_e)
+    for floor in floors:
+        a, b = ft_visible_floor(floor, pe)
+        total += max(0.0, float(b[0] - a[0])) * math.cos(phi_e)
+    return total
+
+
 def test_S12_flat_retro_reflection():
     i_d, _ = M3.evaluate(0, rad(60), 0, rad(60), 0.0)
     assert i_d == pytest.approx(math.pi / 4, abs=1e-12)
+    arcs, _ = profile(np.array([0.0]))
+    assert visible_width(arcs, [], rad(60)) == pytest.approx(2.0, abs=1e-12)  # P cos 60°, P = 4
 
 
 @pytest.mark.parametrize("lobe, n, expected", [
@@ -204,6 +221,9 @@ def test_S14_generic_reference():
 def test_S15_poulin_fournier_floor():
     i_d, _ = M2.evaluate(0, rad(30), 0, rad(-20), params=Poulin1990Params(d=4, h=1))
     assert i_d == pytest.approx(0.47773, abs=1e-5)
+    arcs, floors = poulin_profile(4.0, 1.0)
+    assert visible_width(arcs, floors, rad(-20)) == pytest.approx(3.758770, abs=1e-6)
+    assert visible_width(arcs, floors, rad(-20)) == pytest.approx(4 * math.cos(rad(20)), abs=1e-12)
     i_far, _ = M2.evaluate(0, 0, 0, 0, params=Poulin1990Params(d=40, h=1))
     assert i_far == pytest.approx((math.pi / 2 + 38) / 40, abs=1e-12)
 
