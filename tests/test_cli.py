@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -203,38 +204,132 @@ def test_usage_errors_are_one_line(run, tmp_path):
         assert f"(see 'fibertab {args[0]} -h')" in lines[0] or f"(see 'cli {args[0]} -h')" in lines[0]
 
 
-def test_one_meaning_per_flag(run):
-    """The short flags and the shared long ones mean one thing in every command that has them."""
+def _vocabulary(text: str) -> dict[str, str]:
+    """The group help's vocabulary: {flag: its line(s)}, from the block after "Options mean the same"."""
+    block = text.split("Options mean the same", 1)[1].split("Counts of an export", 1)[0]
+    entries: dict[str, str] = {}
+    current: list[str] = []
+    for line in block.splitlines()[1:]:
+        stripped = line.strip()
+        if stripped.startswith("-"):
+            flags = re.match(r"((?:--?[\w-]+(?:, )?)+)", stripped).group(1)
+            current = [f.strip() for f in flags.split(",") if f.strip()]
+            for f in current:
+                entries[f] = stripped
+        elif stripped and current:
+            for f in current:
+                entries[f] += " " + stripped
+    return entries
+
+
+def _meaning(p) -> tuple:
+    """What an option takes: its name, metavar, flag-ness and repetition, and for a path a file or a folder."""
     import click
 
-    meaning = {}
+    kind = None
+    if isinstance(p.type, click.Path):
+        kind = "folder" if not p.type.file_okay else "file"
+    return (p.name, p.metavar, p.is_flag, p.multiple, kind)
+
+
+def test_one_meaning_per_flag(run):
+    """The vocabulary in `fibertab --help` is true: every option two commands share takes the same
+    thing in each, except in the commands its line names; a command that writes a file and has no
+    -f is named in -f's line; the shared words are in each option's help."""
+    import click
+
+    vocabulary = _vocabulary(run("--help").output)
+    for flag in ("-o", "--output", "-f", "--force", "--any-suffix", "--force-size", "-q", "-p", "-n", "-H", "-r",
+                 "--heights", "--theta-l", "--device"):
+        assert flag in vocabulary, flag
+    by_flag: dict[str, dict[str, tuple]] = {}
     for name, command in cli.commands.items():
         for p in command.params:
-            if not isinstance(p, click.Option):
-                continue
-            for flag in p.opts:
-                meaning.setdefault(flag, set()).add(p.name)
-    shared = {flag: names for flag, names in meaning.items() if len(names) > 1}
-    assert shared == {}, shared
-    # and the same words: -r counts samples on a table's angle axes, -n is the specular exponent
+            if isinstance(p, click.Option):
+                for flag in p.opts:
+                    by_flag.setdefault(flag, {})[name] = _meaning(p)
+    for flag, uses in by_flag.items():
+        if len(uses) < 2:
+            continue
+        assert flag in vocabulary, f"{flag} is shared by {sorted(uses)} but not in the vocabulary"
+        common = max(set(uses.values()), key=lambda m: sum(v == m for v in uses.values()))
+        for name, meaning in uses.items():
+            if meaning != common:
+                assert f"{name}:" in vocabulary[flag], (flag, name, meaning, common)
+    writers = [n for n, c in cli.commands.items() if any(getattr(p, "name", "") == "output" for p in c.params)]
+    for name in writers:
+        if "-f" not in by_flag or name not in by_flag["-f"]:
+            assert f"{name} has none" in vocabulary["-f"], name
+    # the same words: -r counts samples on a table's angle axes, -n is the specular exponent
     words = {"-r": "angle axis", "-n": "exponent", "-H": "H", "--theta-l": "degrees"}
     for name, command in cli.commands.items():
         for p in command.params:
             for flag in getattr(p, "opts", ()):
                 if flag in words:
                     assert words[flag] in (p.help or ""), (name, flag, p.help)
-    # the vocabulary is documented once, in the group's help
-    text = run("--help").output
-    for flag in ("-o, --output", "-f, --force", "--force-size", "-n, --exponent", "-r, --resolution", "--theta-l"):
-        assert flag in text
+    # -f only overwrites: a suffix is --any-suffix's business
+    for name, command in cli.commands.items():
+        for p in command.params:
+            if "-f" in getattr(p, "opts", ()):
+                assert "suffix" not in p.help and ".exr" not in p.help and ".png" not in p.help, (name, p.help)
 
 
-def test_export_refuses_a_name_of_another_format_without_force(run, tmp_path):
+def test_a_count_is_never_read_as_the_default(run, tmp_path):
+    for option in ("--theta-l-samples", "--phi-l-samples", "--theta-v-samples", "--phi-e-samples", "-r"):
+        r = run("export", "-o", tmp_path / "x.exr", option, "0", "-q")
+        assert r.exit_code == 2 and "must lie in [2, 4096]" in r.output, (option, r.output)
+    assert not (tmp_path / "x.exr").exists()
+
+
+def test_outputs_the_file_system_refuses_exit_1_in_every_command(run, tmp_path):
+    """A missing output folder and a folder where the file goes are both what the file system
+    holds: exit 1, one line, in export, render and plot alike; sweep's -o naming a file too."""
+    (tmp_path / "dir.exr").mkdir()
+    (tmp_path / "dir.png").mkdir()
+    (tmp_path / "file").write_text("")
+    cases = [
+        (["export", "-o", tmp_path / "dir.exr", *SMALL], "it is a folder"),
+        (["export", "-o", tmp_path / "no" / "x.exr", *SMALL], "does not exist"),
+        (["render", "-o", tmp_path / "dir.png"], "it is a folder"),
+        (["render", "-o", tmp_path / "no" / "x.png"], "does not exist"),
+        (["plot", "--model", "banks1994", "-o", tmp_path / "dir.png"], "it is a folder"),
+        (["plot", "--model", "banks1994", "-o", tmp_path / "no" / "x.png"], "does not exist"),
+        (["sweep", "-p", "exponent=1", "-o", tmp_path / "file"], "it is a file, not a folder"),
+    ]
+    for args, message in cases:
+        r = run(*args)
+        assert r.exit_code == 1, (args, r.output)
+        assert len(r.output.splitlines()) == 1 and message in r.output, (args, r.output)
+
+
+def test_chunk_gives_its_default_in_cells(run):
+    text = " ".join(run("export", "--help").output.split())
+    default = text.split("--chunk CELLS", 1)[1].split("[default:", 1)[1].split("]", 1)[0]
+    for kernel in default.split(";"):
+        assert re.search(r"\d[\d ×()NθLV_]* cells", kernel), kernel
+
+
+def test_logs_say_when_a_table_is_folded(tmp_path):
+    from fibertab.figures import render as rd
+
+    proc = _cli_process("export", "banks1994", "-o", tmp_path / "f.exr", "-r", "8", "--fold")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert "banks1994 8x8x8x8 (folded: 4x4x8x8 stored)" in err
+    labels = []
+    rd.export_tables(20.0, resolution=4, heights=3, models=["banks1994"],
+                     progress=lambda label, cells: labels.append(label))
+    assert labels == ["banks1994 4x4x4x4 (folded: 2x2x4x4 stored)"]
+
+
+def test_export_refuses_a_name_of_another_format_without_any_suffix(run, tmp_path):
     out = tmp_path / "table.png"
     r = run("export", "-o", out, *SMALL)
     assert r.exit_code == 2 and "a table is .exr, but the name ends in '.png'" in r.output
+    assert "give --any-suffix" in r.output
     assert not out.exists()
-    assert run("export", "-o", out, "--force", *SMALL).exit_code == 0
+    assert run("export", "-o", out, "--force", *SMALL).exit_code == 2  # -f overwrites, nothing else
+    assert run("export", "-o", out, "--any-suffix", *SMALL).exit_code == 0
     assert out.read_bytes()[:4] == b"\x76\x2f\x31\x01"  # an EXR, as asked
 
 
@@ -268,3 +363,11 @@ def test_validate_shows_progress_and_refuses_bad_files_in_one_line(run, small_ta
     assert "validating" not in run("validate", small_table_path, "--points", "500", "-q").stderr
     r = run("validate", tmp_path / "missing.exr")
     assert r.exit_code == 1 and len(r.output.splitlines()) == 1 and "does not exist" in r.output
+
+
+def test_counts_agree_with_their_nouns(run, tmp_path):
+    r = run("sweep", "-o", tmp_path / "out", "-p", "model=banks1994", "-p", "resolution=4", "--dry-run")
+    assert r.exit_code == 0, r.output
+    assert r.stdout.splitlines()[-1].startswith("1 table: 1 to compute")
+    r = run("sweep", "-o", tmp_path / "out", "-p", "model=banks1994", "-p", "resolution=4,6", "--dry-run")
+    assert r.stdout.splitlines()[-1].startswith("2 tables: 2 to compute")

@@ -163,7 +163,7 @@ def test_the_linear_image_is_written_only_when_asked_and_a_table_beside_is_kept(
 ])
 def test_output_names_that_say_another_format_are_refused(run, tmp_path, args, message):
     r = run("render", *[a.replace("{tmp}", str(tmp_path)) for a in args], *TINY)
-    assert r.exit_code == 2 and message in r.output and "--force" in r.output
+    assert r.exit_code == 2 and message in r.output and "--any-suffix" in r.output
     assert not list(tmp_path.iterdir())
 
 

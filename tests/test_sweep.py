@@ -22,7 +22,7 @@ import pytest
 import fibertab
 from fibertab.io import exrio
 from fibertab.tabulate import sweep as sw
-from fibertab.errors import PlanError
+from fibertab.errors import ParameterError, PlanError
 
 distributed = pytest.importorskip("distributed", reason="the sweep extra (dask[distributed]) is not installed")
 
@@ -31,7 +31,8 @@ ROOT = Path(fibertab.__file__).resolve().parent.parent
 ENV = {**os.environ, "SOURCE_DATE_EPOCH": EPOCH,
        "PYTHONPATH": os.pathsep.join(p for p in [str(ROOT), str(ROOT / "cli"), os.environ.get("PYTHONPATH")] if p)}
 START_TIMEOUT = 60.0
-TINY = ["-p", "theta_l=4", "-p", "phi_l=4", "-p", "theta_v=4", "-p", "phi_e=6", "-p", "heights=3"]
+TINY = ["-p", "theta_l_samples=4", "-p", "phi_l_samples=4", "-p", "theta_v_samples=4", "-p", "phi_e_samples=6",
+        "-p", "heights=3"]
 
 
 class LocalDask:
@@ -231,7 +232,8 @@ def test_plan_product_tables_and_ranges():
 
 def test_names_are_stable_however_the_plan_spells_a_table():
     a = sw.plan_jobs([{"exponent": 20, "resolution": 4, "heights": 3}])[0]
-    b = sw.plan_jobs([{"exponent": 20.0, "lobe": "phong", "theta_l": 4, "phi_l": 4, "theta_v": 4, "phi_e": 4,
+    b = sw.plan_jobs([{"exponent": 20.0, "lobe": "phong", "theta_l_samples": 4, "phi_l_samples": 4, "theta_v_samples": 4,
+                       "phi_e_samples": 4,
                        "heights": 3, "quantity": "intensity", "model": "hast2006"}])[0]
     c = sw.plan_jobs([{"exponent": 21, "resolution": 4, "heights": 3}])[0]
     assert a.ok and a.name == b.name and a.name != c.name
@@ -240,6 +242,55 @@ def test_names_are_stable_however_the_plan_spells_a_table():
     jobs = sw.plan_jobs([{"exponent": 20, "resolution": 4, "heights": 3}, {"exponent": 20.0, "resolution": 4,
                                                                           "heights": 3}, {"exponent": -1}])
     assert len(jobs) == 2 and not jobs[1].ok and "exponent" in jobs[1].error
+
+
+def test_export_and_plans_share_one_settings_to_spec(run, tmp_path, monkeypatch):
+    """fibertab export and a plan's rows go through fibertab.tabulate.spec_from_settings, with
+    the same settings for the same table; a count is never read as "the default"."""
+    from fibertab.tabulate import settings as st
+
+    calls = []
+    real = st.spec_from_settings
+
+    def spy(settings, parameters=None):
+        calls.append(({k: v for k, v in settings.items() if v is not None}, dict(parameters or {})))
+        return real(settings, parameters)
+
+    monkeypatch.setattr(st, "spec_from_settings", spy)
+    monkeypatch.setattr(fibertab.tabulate, "spec_from_settings", spy)
+    job = sw.plan_jobs([{"model": "poulin1990", "d": 4, "exponent": 30, "resolution": 4, "phi_e_samples": 6,
+                         "fold": True}])[0]
+    assert job.ok, job.error
+    res = run("export", "poulin1990", "-o", tmp_path / "t.exr", "-p", "d=4", "-n", "30", "-r", "4",
+              "--phi-e-samples", "6", "--fold", "-q")
+    assert res.exit_code == 0, res.output
+    (plan_settings, plan_params), (cli_settings, cli_params) = calls
+    assert plan_params == {"d": 4, "exponent": 30} and cli_params == {"d": 4.0, "exponent": 30.0}
+    for k in ("model", "resolution", "phi_e_samples", "fold"):
+        assert plan_settings[k] == cli_settings[k], k
+    assert job.settings == {"quantity": "intensity", "precision": "float", "sampling": "adapted", "fold": True,
+                            "theta_l_samples": 4, "phi_l_samples": 4, "theta_v_samples": 4, "phi_e_samples": 6}
+    assert [a["count"] for a in exrio.read_header(tmp_path / "t.exr")["axes"]] == [a.count for a in job.spec.axes]
+    with pytest.raises(ParameterError, match=r"resolution of axis theta_l must lie in \[2, 4096\]"):
+        st.spec_from_settings({"theta_l_samples": 0, "resolution": 8})
+
+
+def test_the_0_2_plan_keys_still_count_samples_with_a_warning(run, tmp_path):
+    """A 0.2.0 plan's theta_l (a sample count, where plot --theta-l is degrees) reads as
+    theta_l_samples, says so once, and names the same table."""
+    new = sw.plan_jobs(sw.expand({"resolution": 4, "heights": 3, "theta_l_samples": 6}))[0]
+    with pytest.warns(FutureWarning, match="'theta_l' is now 'theta_l_samples'"):
+        old = sw.plan_jobs(sw.expand({"resolution": 4, "heights": 3, "theta_l": 6}))[0]
+    assert old.ok and old.name == new.name and old.settings == new.settings
+    with pytest.warns(FutureWarning, match=r"-p phi_e=6: 'phi_e' is now 'phi_e_samples'"):
+        assert sw.expand({}, ["phi_e=6"]) == [{"phi_e_samples": 6}]
+    with pytest.raises(PlanError, match="'theta_v' and 'theta_v_samples' are the same setting"):
+        sw.expand({"theta_v": 4, "theta_v_samples": 4})
+    res = run("sweep", "-o", tmp_path / "out", "-p", "theta_l=4", *TINY[2:], "--dry-run")
+    assert res.exit_code == 0, res.output
+    warning = [line for line in res.stderr.splitlines() if "theta_l" in line]
+    assert warning == ["Warning: -p theta_l=4: 'theta_l' is now 'theta_l_samples' (a number of samples; theta_l "
+                       "alone is an angle elsewhere); the old key goes in fibertab 0.4"]
 
 
 def test_slab_ranges_cover_h_in_order():
@@ -315,10 +366,10 @@ def test_unreachable_scheduler_is_a_clear_error(run, tmp_path):
 
 PLAN12 = """
 model = "hast2006"
-theta_l = 4
-phi_l = 4
-theta_v = 4
-phi_e = 6
+theta_l_samples = 4
+phi_l_samples = 4
+theta_v_samples = 4
+phi_e_samples = 6
 heights = 3
 
 [product]
@@ -371,7 +422,7 @@ def test_sweep_manifest_checksums_and_export_identity(run, two_workers, tmp_path
     # the client writes when asked to, the same bytes (the client's SOURCE_DATE_EPOCH now)
     monkeypatch.setenv("SOURCE_DATE_EPOCH", EPOCH)
     res = run("sweep", "-o", tmp_path / "viaclient", "--writer", "client", "--scheduler", two_workers.address,
-              "-p", "exponent=5,20", "-p", "quantity=brdf", "-p", "lobe=blinn", *TINY[:-2], "-p", "phi_e=6",
+              "-p", "exponent=5,20", "-p", "quantity=brdf", "-p", "lobe=blinn", *TINY[:-2], "-p", "phi_e_samples=6",
               "-p", "heights=3")
     assert res.exit_code == 0, res.output
     for r in manifest_lines(tmp_path / "viaclient"):
@@ -389,10 +440,10 @@ def test_sweep_manifest_checksums_and_export_identity(run, two_workers, tmp_path
 def test_bad_rows_are_recorded_and_the_others_go_on(run, two_workers, tmp_path):
     plan = tmp_path / "plan.toml"
     plan.write_text("""
-theta_l = 4
-phi_l = 4
-theta_v = 4
-phi_e = 4
+theta_l_samples = 4
+phi_l_samples = 4
+theta_v_samples = 4
+phi_e_samples = 4
 heights = 3
 [[tables]]
 exponent = 10
@@ -405,7 +456,7 @@ compensation = 0.5
 model = "banks1994"
 d = 3                  # a poulin1990 parameter
 [[tables]]
-theta_l = 5
+theta_l_samples = 5
 fold = true            # folding needs even resolutions
 """)
     out = tmp_path / "out"
@@ -436,7 +487,8 @@ def test_an_error_on_the_workers_fails_its_tables_only(run, two_workers, tmp_pat
 
 def test_slab_split_table_equals_the_single_machine_table(run, two_workers, tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", EPOCH)
-    args = ["-p", "exponent=30", "-p", "theta_l=4", "-p", "phi_l=6", "-p", "theta_v=4", "-p", "phi_e=4",
+    args = ["-p", "exponent=30", "-p", "theta_l_samples=4", "-p", "phi_l_samples=6", "-p", "theta_v_samples=4",
+            "-p", "phi_e_samples=4",
             "-p", "heights=7", "--scheduler", two_workers.address]
     per_h = 4 * 6 * 4 * 4
     res = run("sweep", "-o", tmp_path / "slabs", "--slab-cells", 2 * per_h, *args)
@@ -460,10 +512,10 @@ def test_slab_split_table_equals_the_single_machine_table(run, two_workers, tmp_
 
 
 PLAN_LARGER = """
-theta_l = 16
-phi_l = 16
-theta_v = 16
-phi_e = 16
+theta_l_samples = 16
+phi_l_samples = 16
+theta_v_samples = 16
+phi_e_samples = 16
 heights = 12
 [product]
 exponent = [4, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512]

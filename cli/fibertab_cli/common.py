@@ -97,20 +97,23 @@ def require(command: str, modules: Sequence[tuple[str, str]]) -> None:
 # --- outputs --------------------------------------------------------------------------------------
 
 def check_output(path: Path, force: bool, option: str = "-o", suffixes: Sequence[str] | None = None,
-                 what: str = "") -> Path:
-    """Refuse an output before any work: an existing file without --force, a folder that is
-    missing or cannot be written to (tried by creating and removing a file in it), or, with
-    ``suffixes``, a name whose suffix says another format (unless --force).
+                 what: str = "", any_suffix: bool = False) -> Path:
+    """Refuse an output before any work.
+
+    What the file system holds is a runtime error (exit 1): a missing output folder, a folder
+    where the file should be, an existing file without --force, a folder that cannot be written
+    to (tried by creating and removing a file in it). What the command line says is a usage error
+    (exit 2): with ``suffixes``, a name whose suffix says another format, unless --any-suffix.
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
-    if suffixes is not None and path.suffix.lower() not in suffixes and not force:
-        raise click.UsageError(f"{option} '{path}': {what or 'the file'} is {' or '.join(suffixes)}, but the name ends in "
-                               f"'{path.suffix or '(nothing)'}'; rename it, or give --force to write it anyway")
-    if not folder.is_dir():
-        raise click.ClickException(f"cannot write '{path}': the output folder '{folder}' does not exist")
     if path.is_dir():
         raise click.ClickException(f"cannot write '{path}': it is a folder")
+    if not folder.is_dir():
+        raise click.ClickException(f"cannot write '{path}': the output folder '{folder}' does not exist")
+    if suffixes is not None and path.suffix.lower() not in suffixes and not any_suffix:
+        raise click.UsageError(f"{option} '{path}': {what or 'the file'} is {' or '.join(suffixes)}, but the name ends in "
+                               f"'{path.suffix or '(nothing)'}'; rename it, or give --any-suffix to write it anyway")
     if path.exists() and not force:
         raise click.ClickException(f"'{path}' exists; give --force to replace it")
     try:
@@ -120,6 +123,16 @@ def check_output(path: Path, force: bool, option: str = "-o", suffixes: Sequence
     except OSError as exc:
         raise click.ClickException(f"cannot write '{path}': {exc.strerror or exc}") from None
     return path
+
+
+def plural(n: int, noun: str, nouns: str | None = None) -> str:
+    """``1 table``, ``2 tables``, ``0 tables``."""
+    return f"{n} {noun if n == 1 else (nouns or noun + 's')}"
+
+
+#: the option that lets an output's name end in another suffix than its format's (export, render, plot)
+any_suffix_option = click.option("--any-suffix", is_flag=True,
+                                  help="Write the output although its name does not end in its format's suffix.")
 
 
 # --- sizes ----------------------------------------------------------------------------------------

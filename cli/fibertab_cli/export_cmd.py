@@ -13,8 +13,9 @@ import click
 
 import fibertab
 from fibertab.errors import FibertabError, ParameterError
+from fibertab.tabulate.settings import shape_label
 
-from fibertab_cli.common import CONTEXT, check_output, check_size, gib
+from fibertab_cli.common import CONTEXT, any_suffix_option, check_output, check_size, gib
 from fibertab_cli.common import fail as _fail
 from fibertab_cli.common import parse_param as _parse_param
 
@@ -26,7 +27,7 @@ class _Terminated(BaseException):
 
 @click.command("export", context_settings=CONTEXT)
 @click.argument("model", required=False, default=fibertab.DEFAULT_MODEL, metavar="[MODEL]")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+@click.option("-o", "--output", required=True, type=click.Path(path_type=Path), metavar="FILE",
               help="The EXR table to write (a name ending in .exr).")
 @click.option("-n", "--exponent", type=float, help="Specular exponent n ≥ 0.  [default: 20]")
 @click.option("--lobe", type=click.Choice(["phong", "blinn"]), help="Specular lobe.  [default: phong]")
@@ -57,10 +58,13 @@ class _Terminated(BaseException):
               help="fast: what depends on (H, φ) and (H, φ_L, φ_E) computed once; direct: every cell from "
                    "scratch (slower, an independent check).")
 @click.option("--chunk", type=click.IntRange(1, 1 << 26), metavar="CELLS",
-              help="Cells per kernel launch.  [default: 16384 (H, φ_L, φ_E) triples (fast), 1048576 (direct)]")
+              help="Cells per kernel launch (the fast kernel rounds it to whole (H, φ_L) rows).  [default: "
+                   "fast: 16384 × N(θ_L) × N(θ_V) cells, those of 16384 (H, φ_L, φ_E) triples; direct: 1048576 "
+                   "cells]")
 @click.option("--compression", type=click.Choice(["zip", "piz", "none"]), default="zip", show_default=True,
               help="EXR compression: zip is the smallest file; none writes fastest.")
-@click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file; allow a name not ending in .exr.")
+@click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file.")
+@any_suffix_option
 @click.option("--force-size", is_flag=True, help="Export even if the table needs more memory than is available.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 def command(model: str, output: Path, exponent: float | None, lobe: str | None, spec_cos: bool | None,
@@ -68,7 +72,7 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
            theta_v: int | None, phi_e: int | None, heights: int | None, height: float | None, sampling: str,
            quantity: str,
            precision: str, fold: bool, device: str | None, kernel: str, chunk: int | None,
-           compression: str, force: bool, force_size: bool, quiet: bool) -> None:
+           compression: str, force: bool, any_suffix: bool, force_size: bool, quiet: bool) -> None:
     """Tabulate MODEL (default hast2006) into the EXR table OUTPUT.
 
     The table samples θ_L, θ_V (equally spaced; at cell centres for --quantity brdf) and φ_L, φ_E
@@ -96,15 +100,14 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
             values[name] = value
         if height is not None and not m.has_height:
             raise ParameterError(f"model {m.name} has no topology height; --height applies to hast2006")
-        spec = tb.make_spec(
-            m.name, m.params_type.from_mapping(values, m.name),
-            theta_l=theta_l or resolution, phi_l=phi_l or resolution,
-            theta_v=theta_v or resolution, phi_e=phi_e or resolution,
-            heights=heights, height=height, quantity=quantity, precision=precision, fold=fold,
-            sampling=sampling)
+        # the same settings → spec as a sweep plan's rows (fibertab.tabulate.settings)
+        spec = tb.spec_from_settings(
+            {"model": m.name, "resolution": resolution, "theta_l_samples": theta_l, "phi_l_samples": phi_l,
+             "theta_v_samples": theta_v, "phi_e_samples": phi_e, "heights": heights, "height": height,
+             "quantity": quantity, "precision": precision, "fold": fold, "sampling": sampling}, values).spec
     except FibertabError as exc:
         raise _fail(exc) from None
-    check_output(output, force, suffixes=(".exr",), what="a table")
+    check_output(output, force, suffixes=(".exr",), what="a table", any_suffix=any_suffix)
     check_size(export_memory(spec, kernel, chunk), f"this {m.name} table ({spec.cells:.3g} cells, {gib(table_bytes(spec))})",
                "try --fold (a quarter of θ_L, φ_L stored), --precision half (half the bytes) or a smaller "
                "--resolution / --heights", force_size)
@@ -113,7 +116,7 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
     except FibertabError as exc:
         raise _fail(exc) from None
 
-    shape = "x".join(str(a.count) for a in spec.axes)
+    shape = shape_label(spec)
     previous = signal.getsignal(signal.SIGTERM)
 
     def on_term(signum: int, frame: Any) -> None:

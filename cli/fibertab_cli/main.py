@@ -28,20 +28,31 @@ def cli() -> None:
     fibertab devices                       # the OpenCL devices
 
     \b
-    Options mean the same in every command:
-      -o, --output FILE        the file written (export: the table; render: the figure; plot: the PNG)
-      -f, --force              replace an existing output file (and write a name with an unusual suffix)
+    Options mean the same in every command that has them (where a command differs, its line says so):
+      -o, --output FILE        the file written (export: the table; render: the figure; plot: the PNG);
+                               sweep: -o FOLDER, the folder of the tables and their manifest
+      -f, --force              replace an existing output file; sweep has none: it skips the tables
+                               its manifest verifies and rewrites the others
+      --any-suffix             write an output whose name does not end in its format's suffix
       --force-size             go on although the work needs more memory than is available
       -q, --quiet              no progress on stderr
-      -p, --param NAME=VALUE   a model parameter (see `fibertab models`)
+      -p, --param NAME=VALUE   a model parameter (see `fibertab models`); sweep: -p NAME=V1,V2,...
+                               (or START:STOP:COUNT), values of any setting or model parameter
       -n, --exponent N         the specular exponent n of the models
       -H, --height H           the climbing height H in [0, √3] (hast2006)
       -r, --resolution N       samples on every angle axis of a table (export, render's tables)
       --heights N              samples of H of a table
       --theta-l, --phi-l DEG   the light direction in degrees (plot)
-      --device SPEC            the OpenCL device
+      --device SPEC            the OpenCL device (sweep: on every worker)
+      --quantity Q             intensity or brdf: what a table holds (export) or a model shows (plot)
+      --chunk CELLS            table cells per kernel launch (export; sweep: on the workers)
+      --json                   machine-readable output on stdout
     Counts of an export's axes are --theta-l-samples, --phi-l-samples, --theta-v-samples and
-    --phi-e-samples. Errors are one line; usage errors exit with 2, other failures with 1.
+    --phi-e-samples (theta_l_samples … in a sweep plan): theta-l alone is always an angle.
+    Errors are one line. Usage errors (what the command line says: an unknown option, a bad
+    value, an output name with another format's suffix) exit with 2; everything else, what the
+    file system holds included (a missing folder, a folder where a file goes, an existing file),
+    with 1.
     """
 
 

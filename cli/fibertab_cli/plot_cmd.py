@@ -13,7 +13,7 @@ from typing import Any
 import click
 
 from fibertab.errors import FibertabError, ParameterError
-from fibertab_cli.common import CONTEXT, Phases, check_output, fail, parse_param, require
+from fibertab_cli.common import CONTEXT, Phases, any_suffix_option, check_output, fail, parse_param, require
 CHANNELS = ("diffuse", "specular", "sum")  # fibertab.figures.lobes.CHANNELS, without importing it for --help
 
 
@@ -73,17 +73,18 @@ def _has_display() -> bool:
               help="Radius 1 is: the channel's largest value (global), this lobe's maximum (lobe), or NUMBER.")
 @click.option("--directions", "resolution", type=click.IntRange(3, 400), default=48, show_default=True, metavar="N",
               help="View directions per axis (θ_V, φ_E) of the lobe.")
-@click.option("-o", "--output", "--screenshot", "output", type=click.Path(dir_okay=False, path_type=Path),
-              metavar="PNG", help="Render off-screen to this PNG file (without the window's sliders and buttons) "
+@click.option("-o", "--output", "--screenshot", "output", type=click.Path(path_type=Path),
+              metavar="FILE", help="Render off-screen to this PNG file (without the window's sliders and buttons) "
                                   "and exit, instead of opening a window.")
 @click.option("--window-size", default="1280x720", show_default=True, callback=_window_size, metavar="WxH",
               help="Window (and picture) size in pixels.")
-@click.option("-f", "--force", is_flag=True, help="Overwrite an existing PNG; allow a name not ending in .png.")
+@click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file.")
+@any_suffix_option
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def command(file: Path | None, model: str | None, params: tuple[str, ...], quantity: str | None,
             theta_l: float, phi_l: float, height: float | None, channel: str, kd: float, ks: float, log: bool,
             overlay: bool, slices: bool, scale: float | str, resolution: int, output: Path | None,
-            window_size: tuple[int, int], force: bool, quiet: bool) -> None:
+            window_size: tuple[int, int], force: bool, any_suffix: bool, quiet: bool) -> None:
     """Plot the lobe of the table FILE, or of a model (--model MODEL without FILE).
 
     The lobe is the chosen channel over all view directions for one light (θ_L, φ_L) and one
@@ -117,7 +118,7 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
     except FibertabError as exc:
         raise fail(exc) from None
     if output is not None:
-        check_output(output, force, "-o", suffixes=(".png",), what="a screenshot")
+        check_output(output, force, "-o", suffixes=(".png",), what="a screenshot", any_suffix=any_suffix)
     try:
         table = phases.run(f"reading {file}", lambda: fibertab.load(file)) if file is not None else None
         target = fibertab.get_model(model) if model is not None else fibertab.get_model(table.model)

@@ -11,7 +11,8 @@ import click
 
 from fibertab.errors import FibertabError, ParameterError
 from fibertab.figures.render import DEFAULT_LIGHTS, Settings
-from fibertab_cli.common import CONTEXT, Phases, check_output, check_size, fail, require
+from fibertab.tabulate.settings import shape_label
+from fibertab_cli.common import CONTEXT, Phases, any_suffix_option, check_output, check_size, fail, plural, require
 #: the library's defaults, shown in the help (fibertab.figures.render holds no heavy imports)
 _DEFAULTS = Settings()
 
@@ -43,9 +44,9 @@ def _size(text: str) -> tuple[int, int]:
 
 
 @click.command("render", context_settings=CONTEXT)
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+@click.option("-o", "--output", required=True, type=click.Path(path_type=Path), metavar="FILE",
               help="The labelled figure, a PNG file.")
-@click.option("--exr", "exr_path", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
+@click.option("--exr", "exr_path", type=click.Path(path_type=Path), metavar="FILE",
               help="Also write the linear image of the rows of shading (R, G, B float32, no labels) to FILE.")
 @click.option("--panel-size", "size", default=f"{_DEFAULTS.width}x{_DEFAULTS.height}", show_default=True,
               metavar="WxH", help="Size of each of the panels in pixels.")
@@ -89,13 +90,15 @@ def _size(text: str) -> tuple[int, int]:
                                  "instead of the tables, and report how the two renders differ.")
 @click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name.  [default: PoCL]")
 @click.option("-f", "--force", is_flag=True, help="Overwrite existing output files.")
+@any_suffix_option
 @click.option("--force-size", is_flag=True, help="Render even if the work needs more memory than is available.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bars.")
 def command(output: Path, exr_path: Path | None, size: str, samples: int, elevation: float,
            lights: tuple[str, ...], exponent: float | None, diffuse: str, specular: str, ambient: float,
            exposure: str, topology: str, map_image: Path | None, map_seed: int | None, map_repeat: str,
            table_paths: tuple[Path, ...], resolution: int, heights: int, save_tables: Path | None,
-           direct: str | None, device: str | None, force: bool, force_size: bool, quiet: bool) -> None:
+           direct: str | None, device: str | None, force: bool, any_suffix: bool, force_size: bool,
+           quiet: bool) -> None:
     """Render the poster's comparison: a fibre-wound torus shaded four ways under each light.
 
     Rows, top to bottom: Banks' fast method, Poulin–Fournier, Hast's varying topology, and
@@ -142,13 +145,13 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
             raise ParameterError(f"--save-tables: the folder '{save_tables}' does not exist")
     except FibertabError as exc:
         raise _fail(exc) from None
-    check_output(output, force, "-o", suffixes=(".png",), what="the figure")
+    check_output(output, force, "-o", suffixes=(".png",), what="the figure", any_suffix=any_suffix)
     if exr_path is not None:
-        check_output(exr_path, force, "--exr", suffixes=(".exr",), what="the linear image")
+        check_output(exr_path, force, "--exr", suffixes=(".exr",), what="the linear image", any_suffix=any_suffix)
     for m in missing if save_tables is not None else ():
         check_output(save_tables / f"{m}.exr", force, "--save-tables")
     check_size(render_memory(settings, resolution, heights, missing, direct is not None),
-               f"this render (tables of {resolution} samples per angle, {len(settings.lights)} light(s) of "
+               f"this render (tables of {resolution} samples per angle, {plural(len(settings.lights), 'light')} of "
                f"{settings.width}x{settings.height} pixels x {settings.samples}^2 rays)",
                "try a smaller --resolution, --heights, --panel-size or --rays", force_size)
     try:
@@ -171,8 +174,7 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
             phases.close()
             for m, tab in tabs.items():
                 tables[m] = from_tabulated(tab)
-                shape = "x".join(str(a.count) for a in tables[m].axes)
-                sources[m] = f"exported in memory, {shape}" + (" (folded: a quarter computed)" if tab.spec.folded else "")
+                sources[m] = f"exported in memory, {shape_label(tab.spec)}"
                 if save_tables is not None:
                     path = exrio.write_table(save_tables / f"{m}.exr", tab, overwrite=force)
                     sources[m] += f", saved to {path}"

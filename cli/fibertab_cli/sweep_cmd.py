@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +13,7 @@ import click
 
 from fibertab.errors import FibertabError, PlanError
 from fibertab_cli.common import fail as _fail
+from fibertab_cli.common import plural
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 #: the exit status counts failed tables up to this
@@ -94,11 +96,12 @@ def _summary(result: Any, wall: float) -> None:
 
 @click.command("sweep", context_settings=CONTEXT)
 @click.argument("plan", required=False, type=click.Path(dir_okay=False, path_type=Path))
-@click.option("-o", "--output", required=True, type=click.Path(file_okay=False, path_type=Path),
+@click.option("-o", "--output", required=True, type=click.Path(path_type=Path), metavar="FOLDER",
               help="The folder of the tables and of manifest.jsonl (created if missing).")
 @click.option("-p", "--param", "params", multiple=True, metavar="NAME=V1,V2,...",
               help="Add NAME's values to the product (or START:STOP:COUNT); any setting (model, resolution, "
-                   "theta_l, ..., heights, height, quantity, precision, sampling, fold) or model parameter.")
+                   "theta_l_samples, ..., phi_e_samples, heights, height, quantity, precision, sampling, fold) "
+                   "or model parameter.")
 @click.option("--scheduler", metavar="tcp://HOST:PORT",
               help="Run on this Dask scheduler instead of an embedded local cluster.")
 @click.option("--workers", type=click.IntRange(1, 1024), help="Workers of the embedded cluster [default: half the cores, at least 2].")
@@ -144,13 +147,17 @@ def command(plan: Path | None, output: Path, params: tuple[str, ...], scheduler:
     try:
         if plan is None and not params:
             raise PlanError("give a PLAN file or at least one -p NAME=V1,V2,...")
-        doc = sw.read_plan(plan) if plan is not None else {}
-        rows = sw.expand(doc, params, f"the plan '{plan}'" if plan is not None else "the -p ranges")
-        jobs = sw.plan_jobs(rows)
+        with warnings.catch_warnings(record=True) as said:  # old plan keys: one line each, on stderr
+            warnings.simplefilter("always", FutureWarning)
+            doc = sw.read_plan(plan) if plan is not None else {}
+            rows = sw.expand(doc, params, f"the plan '{plan}'" if plan is not None else "the -p ranges")
+            jobs = sw.plan_jobs(rows)
     except FibertabError as exc:
         raise _fail(exc) from None
-    if output.exists() and not output.is_dir():
-        raise click.UsageError(f"'{output}' is not a folder")
+    for message in dict.fromkeys(str(w.message) for w in said if issubclass(w.category, FutureWarning)):
+        click.echo(f"Warning: {message}", err=True)
+    if output.exists() and not output.is_dir():  # what the file system holds: exit 1, as for every output
+        raise click.ClickException(f"cannot write tables into '{output}': it is a file, not a folder")
     if scheduler and workers:
         raise click.UsageError("--workers sizes the embedded cluster; with --scheduler, start `dask worker`s instead")
 
@@ -164,7 +171,7 @@ def command(plan: Path | None, output: Path, params: tuple[str, ...], scheduler:
         cells = sum(s.job.cells for s in todo)
         size = sum(s.job.nbytes for s in todo)
         n_bad = sum(s.state == "invalid" for s in statuses)
-        click.echo(f"{len(statuses)} tables: {len(todo)} to compute ({cells} cells, {_size(size)} of pixels), "
+        click.echo(f"{plural(len(statuses), 'table')}: {len(todo)} to compute ({cells} cells, {_size(size)} of pixels), "
                    f"{len(statuses) - len(todo) - n_bad} already done, {n_bad} invalid")
         return
 
@@ -183,7 +190,7 @@ def command(plan: Path | None, output: Path, params: tuple[str, ...], scheduler:
             raise _fail(exc) from None
         where = scheduler or f"a local cluster of {engine.n_workers} worker{'s' if engine.n_workers != 1 else ''}"
         if not quiet:
-            click.echo(f"sweep: {len(jobs)} tables, {len(todo)} to compute, on {where}", err=True)
+            click.echo(f"sweep: {plural(len(jobs), 'table')}, {len(todo)} to compute, on {where}", err=True)
             if engine.dashboard:
                 click.echo(f"Dask dashboard: {engine.dashboard}", err=True)
         with _Progress(sum(s.job.cells for s in todo), len(todo) + sum(s.state == "invalid" for s in statuses),
@@ -207,6 +214,6 @@ def command(plan: Path | None, output: Path, params: tuple[str, ...], scheduler:
             engine.close()
     _summary(result, time.perf_counter() - t0)
     if result.failed:
-        click.echo(f"Error: {result.failed} of {len(result.rows)} tables failed (see {output / sw.MANIFEST})",
+        click.echo(f"Error: {result.failed} of {plural(len(result.rows), 'table')} failed (see {output / sw.MANIFEST})",
                    err=True)
         sys.exit(min(result.failed, MAX_FAILED_STATUS))

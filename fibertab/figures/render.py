@@ -55,6 +55,7 @@ from fibertab.loaders.shading import shade
 from fibertab.topology import TORUS_MAPPINGS, effective_height, torus_height
 from fibertab.figures.torus import Camera, Hits, Torus
 from fibertab.tabulate.bounds import error_table, interpolation_error
+from fibertab.tabulate.settings import shape_label
 
 __all__ = [
     "ROWS", "MODELS_NEEDED", "DEFAULT_LIGHTS", "Row", "Settings", "Scene", "Shader", "TableShader",
@@ -309,7 +310,7 @@ def export_tables(
     for name in models:
         spec = make_spec(name, {"exponent": exponent}, theta_l=resolution, phi_l=resolution,
                          theta_v=resolution, phi_e=resolution, heights=heights, fold=resolution % 2 == 0)
-        label = f"{name} {'x'.join(str(a.count) for a in spec.axes)}"
+        label = f"{name} {shape_label(spec)}"
         out[name] = tabulate(spec, rt, progress=progress(label, spec.cells) if progress else None)
     return out
 

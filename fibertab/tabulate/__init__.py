@@ -3,7 +3,9 @@
 The tabulation path, top-down:
 
 * :mod:`fibertab.tabulate.spec`: :class:`TableSpec` and :func:`make_spec` (what to tabulate, its
-  defaults and symmetries) and :class:`Tabulated` (the result);
+  defaults and symmetries) and :class:`Tabulated` (the result), with
+  :mod:`fibertab.tabulate.settings` (:func:`spec_from_settings`: the settings of ``fibertab
+  export`` and of a sweep plan → a spec, one vocabulary for both);
 * :mod:`fibertab.tabulate.engine`: :func:`tabulate`, which hands a spec to one of the kernels'
   host sides, and :func:`workspace_bytes`;
 * :mod:`fibertab.tabulate.fast` (the default kernel, kernels/ft_tab.h) and
@@ -27,6 +29,7 @@ from fibertab.tabulate.direct import DEFAULT_CHUNK, evaluate_cl
 from fibertab.tabulate.engine import KERNELS, tabulate, workspace_bytes
 from fibertab.tabulate.fast import SHARED_NODES, SQUARING_MAX, SharedNodes, fast_kernel_defines
 from fibertab.tabulate.reference import tabulate_reference
+from fibertab.tabulate.settings import SETTINGS, Resolved, spec_from_settings
 from fibertab.tabulate.spec import (DEFAULT_HEIGHTS, DEFAULT_PHI_E, DEFAULT_PHI_L, DEFAULT_RECIPROCAL_PHI,
                                     DEFAULT_RECIPROCAL_THETA, DEFAULT_SAMPLING, DEFAULT_THETA_L,
                                     DEFAULT_THETA_V, PRECISIONS, QUANTITIES, SAMPLINGS, TableSpec, Tabulated,
@@ -37,5 +40,6 @@ __all__ = [
     "can_mirror", "quarter_spec", "workspace_bytes", "kernel_defines", "fast_kernel_defines", "SharedNodes",
     "SHARED_NODES", "QuadratureRule", "QUANTITIES", "PRECISIONS", "SAMPLINGS", "KERNELS", "SQUARING_MAX",
     "DEFAULT_CHUNK", "DEFAULT_SAMPLING", "DEFAULT_THETA_L", "DEFAULT_PHI_L", "DEFAULT_THETA_V", "DEFAULT_PHI_E",
-    "DEFAULT_RECIPROCAL_THETA", "DEFAULT_RECIPROCAL_PHI", "DEFAULT_HEIGHTS",
+    "DEFAULT_RECIPROCAL_THETA", "DEFAULT_RECIPROCAL_PHI", "DEFAULT_HEIGHTS", "SETTINGS", "Resolved",
+    "spec_from_settings",
 ]

@@ -12,15 +12,13 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from fibertab.errors import FibertabError, ParameterError, PlanError
+from fibertab.errors import FibertabError, PlanError
+from fibertab.tabulate import settings as _settings
 
 
-#: the `fibertab export` settings a plan may give, with their types; every other key is a model
-#: parameter
-SETTINGS: dict[str, type] = {
-    "model": str, "resolution": int, "theta_l": int, "phi_l": int, "theta_v": int, "phi_e": int,
-    "heights": int, "height": float, "quantity": str, "precision": str, "sampling": str, "fold": bool,
-}
+#: the `fibertab export` settings a plan may give (fibertab.tabulate.settings); every other key
+#: is a model parameter
+SETTINGS = _settings.SETTINGS
 
 
 # ---------------------------------------------------------------- the plan
@@ -34,7 +32,7 @@ def _all_parameters() -> set[str]:
 
 def _check_keys(keys: Iterable[str], where: str) -> None:
     allowed = set(SETTINGS) | _all_parameters()
-    unknown = sorted(set(keys) - allowed)
+    unknown = sorted(set(keys) - allowed - set(_settings.OLD_KEYS))
     if unknown:
         raise PlanError(f"{where}: unknown key {', '.join(map(repr, unknown))}; a plan takes the settings "
                         f"{', '.join(SETTINGS)} and the model parameters {', '.join(sorted(_all_parameters()))}")
@@ -113,15 +111,17 @@ def expand(doc: Mapping[str, Any], items: Sequence[str] = (), where: str = "the 
             raise PlanError(f"{where}: {k!r} must be a single value here; put lists under [product]")
     _check_keys(base, where)
     _check_keys(product, f"{where}, [product]")
-    product = dict(product)
+    base = _settings.rename_old_keys(base, where, PlanError)
+    product = _settings.rename_old_keys(product, f"{where}, [product]", PlanError)
     for item in items:
         name, values = parse_item(item)
+        name = next(iter(_settings.rename_old_keys({name: None}, f"-p {item}", PlanError)))
         product[name] = values
         base.pop(name, None)
     for k, v in product.items():
         if not isinstance(v, list) or not v:
             raise PlanError(f"{where}, [product]: {k!r} must be a non-empty list of values")
-    explicit = tables if tables else [{}]
+    explicit = [_settings.rename_old_keys(t, f"{where}, tables[{i}]", PlanError) for i, t in enumerate(tables or [{}])]
     for i, t in enumerate(explicit):
         _check_keys(t, f"{where}, tables[{i}]")
         both = sorted(set(t) & set(product))
@@ -154,23 +154,6 @@ def _safe(text: str) -> str:
     return _UNSAFE.sub("-", text)
 
 
-def _coerce(name: str, value: Any, want: type, what: str) -> Any:
-    if want is bool:
-        if isinstance(value, (bool, np.bool_)):
-            return bool(value)
-    elif want is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        if isinstance(value, float) and value.is_integer():
-            return int(value)
-    elif want is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-    elif isinstance(value, str):
-        return value
-    raise ParameterError(f"{what} {name!r}: {value!r} is not a valid {want.__name__}")
-
-
 @dataclass
 class Job:
     """One table of a sweep: its row, and the spec or the error that the row gives."""
@@ -201,37 +184,11 @@ class Job:
 
 
 def spec_from_row(row: Mapping[str, Any]) -> tuple[Any, str, dict[str, Any], dict[str, Any]]:
-    """(spec, model, parameters, settings) of a row: the same ``make_spec`` call as ``fibertab export``."""
-    from fibertab import tabulate as tb
-    from fibertab.models import DEFAULT_MODEL, get_model
-
-    settings = {k: _coerce(k, v, SETTINGS[k], "setting") for k, v in row.items() if k in SETTINGS}
-    model = get_model(settings.get("model", DEFAULT_MODEL))
-    names = model.params_type.names()
-    values = {}
-    for k, v in row.items():
-        if k in SETTINGS:
-            continue
-        if k not in names:
-            raise ParameterError(f"model {model.name} has no parameter {k!r}; its parameters are: {', '.join(names)}")
-        default = getattr(model.params_type(), k)
-        values[k] = _coerce(k, v, type(default), f"parameter of {model.name}")
-    if "height" in settings and not model.has_height:
-        raise ParameterError(f"model {model.name} has no topology height; height applies to hast2006")
-    r = settings.get("resolution")
-    spec = tb.make_spec(
-        model.name, model.params_type.from_mapping(values, model.name),
-        theta_l=settings.get("theta_l") or r, phi_l=settings.get("phi_l") or r,
-        theta_v=settings.get("theta_v") or r, phi_e=settings.get("phi_e") or r,
-        heights=settings.get("heights"), height=settings.get("height"),
-        quantity=settings.get("quantity", "intensity"), precision=settings.get("precision", "float"),
-        fold=settings.get("fold", False), sampling=settings.get("sampling", tb.DEFAULT_SAMPLING))
-    resolved = {"quantity": spec.quantity, "precision": spec.precision,
-                "sampling": settings.get("sampling", tb.DEFAULT_SAMPLING), "fold": bool(spec.folded)}
-    resolved.update({a.name: a.count * (2 if a.folded else 1) for a in spec.axes})
-    if spec.fixed_height is not None:
-        resolved["height"] = spec.fixed_height
-    return spec, model.name, spec.params.as_dict(), resolved
+    """(spec, model, parameters, settings) of a row: fibertab.tabulate.spec_from_settings, as ``fibertab export``."""
+    row = _settings.rename_old_keys(row)
+    r = _settings.spec_from_settings({k: v for k, v in row.items() if k in SETTINGS},
+                                     {k: v for k, v in row.items() if k not in SETTINGS})
+    return r.spec, r.model, r.parameters, r.settings
 
 
 def table_name(spec: Any, settings: Mapping[str, Any]) -> str:
