@@ -602,3 +602,52 @@ def test_embedded_local_cluster(run, tmp_path):
         pass
     rows = manifest_lines(tmp_path / "out")
     assert len(rows) == 2 and all(sw.verified(tmp_path / "out", r) for r in rows)
+
+
+def test_the_interrupt_message_names_only_a_manifest_that_exists(tmp_path):
+    from fibertab_cli.sweep_cmd import _what_is_kept
+
+    assert _what_is_kept(sw, tmp_path / "missing") == (f"no table was recorded as finished in "
+                                                       f"{tmp_path / 'missing' / sw.MANIFEST}; rerun the same "
+                                                       "command to start")
+    sw.append_row(tmp_path, {"name": "a.exr", "status": "failed"})
+    assert "no table was recorded" in _what_is_kept(sw, tmp_path)
+    sw.append_row(tmp_path, {"name": "b.exr", "status": "ok"})
+    assert _what_is_kept(sw, tmp_path) == (f"{tmp_path / sw.MANIFEST} lists the 1 finished table; "
+                                           "rerun the same command to go on")
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_an_embedded_cluster_is_one_line_and_leaves_no_partial_file(tmp_path):
+    """Ctrl-C in a terminal reaches the whole process group, the embedded cluster's workers too:
+    the sweep still ends with one line on stderr (no Dask log lines, no worker tracebacks), no
+    temporary file in the folder, and a message that names the manifest only if it exists."""
+    plan = tmp_path / "plan.toml"
+    plan.write_text(PLAN_LARGER)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "fibertab_cli", "sweep", str(plan), "-o", str(out), "--workers",
+                             "2"], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not partials(out) if out.is_dir() else True:  # a worker is writing a table
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.005)
+        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, stderr
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert "Traceback" not in stderr and "distributed." not in stderr, stderr
+    assert [line for line in lines if line.startswith("Error:")] == lines[-1:], stderr
+    # the rest is the sweep's own: its first lines and a line per finished table
+    assert all(line.startswith(("sweep: ", "Dask dashboard: ", "[")) for line in lines[:-1]), stderr
+    assert partials(out) == []
+    if (out / sw.MANIFEST).is_file():
+        assert f"{out / sw.MANIFEST} lists the" in lines[-1]
+    else:
+        assert lines[-1] == (f"Error: interrupted; no table was recorded as finished in {out / sw.MANIFEST}; "
+                             "rerun the same command to start")

@@ -94,6 +94,28 @@ def _summary(result: Any, wall: float) -> None:
                f"({len(ok) / max(wall, 1e-9):.2f} tables/s, {cells / max(wall, 1e-9) / 1e6:.2f} M cells/s)")
 
 
+def _stop(sw: Any, engine: Any, output: Path) -> None:
+    """After Ctrl-C or SIGTERM: close the cluster without Dask's log lines, then remove the
+    temporary files of the writes it cut short (the folder's own sweep is this one: it holds the
+    lock). Returns None, the engine that is left to close."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C does not cut the cleaning short
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM ends the process
+    if engine is not None:
+        engine.close(quiet=True)
+    if output.is_dir():
+        sw.remove_partials(output)
+    return None
+
+
+def _what_is_kept(sw: Any, output: Path) -> str:
+    """Where the finished tables are listed, or that there are none yet."""
+    done = [r for r in sw.read_manifest(output).values() if r.get("status") == "ok"] if output.is_dir() else []
+    if not done:
+        return f"no table was recorded as finished in {output / sw.MANIFEST}; rerun the same command to start"
+    return (f"{output / sw.MANIFEST} lists the {plural(len(done), 'finished table')}; "
+            "rerun the same command to go on")
+
+
 @click.command("sweep", context_settings=CONTEXT)
 @click.argument("plan", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", required=True, type=click.Path(path_type=Path), metavar="FOLDER",
@@ -201,12 +223,12 @@ def command(plan: Path | None, output: Path, params: tuple[str, ...], scheduler:
     except FibertabError as exc:
         raise _fail(exc) from None
     except KeyboardInterrupt:
-        click.echo(f"Error: interrupted; the finished tables are in {output / sw.MANIFEST}; "
-                   "rerun the same command to go on", err=True)
+        engine = _stop(sw, engine, output)
+        click.echo(f"Error: interrupted; {_what_is_kept(sw, output)}", err=True)
         sys.exit(130)
     except _Terminated:
-        click.echo(f"Error: terminated; the finished tables are in {output / sw.MANIFEST}; "
-                   "rerun the same command to go on", err=True)
+        engine = _stop(sw, engine, output)
+        click.echo(f"Error: terminated; {_what_is_kept(sw, output)}", err=True)
         sys.exit(143)
     finally:
         signal.signal(signal.SIGTERM, previous)

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import os
 import secrets
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -116,7 +119,31 @@ class Engine:
         limits = [int(v) for v in limits if v]
         return min(limits) if limits else None
 
-    def close(self) -> None:
+    def _kill_workers(self) -> None:
+        """End an embedded cluster's worker processes at once (SIGKILL): what they were doing is
+        abandoned anyway, and a graceful close would let a kernel build cut short in a worker
+        print its compiler's complaint. Their nannies are told not to start new ones."""
+        if self.cluster is None:
+            return
+        from distributed.core import Status
+
+        for nanny in list(getattr(self.cluster, "workers", {}).values()):
+            pid = getattr(getattr(nanny, "process", None), "pid", None)
+            if pid is None:
+                continue
+            with contextlib.suppress(Exception):
+                nanny.status = Status.closing_gracefully  # its worker's exit closes it, no restart
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+
+    def close(self, quiet: bool = False) -> None:
+        """Close the client and an embedded cluster. ``quiet`` (after an interruption, in a process
+        about to exit): silence Dask's logger for the rest of the process first, so that the lines
+        about the tasks and connections the closing cuts short (some logged later, from Dask's
+        own thread) are not shown."""
+        if quiet:
+            logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+            self._kill_workers()
         with contextlib.suppress(Exception):
             self.client.close()
         if self.cluster is not None:
@@ -160,8 +187,19 @@ def start_engine(scheduler: str | None = None, n_workers: int | None = None, *, 
                              "start some with `dask worker " + scheduler + "`") from None
         return Engine(client)
     n = n_workers or default_workers(n_tasks)
-    cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", host="127.0.0.1")
+    # The workers are this process' own: Ctrl-C is the client's to handle (it cancels, closes the
+    # cluster and cleans the folder). A terminal sends SIGINT to the whole process group, so the
+    # worker processes start with SIGINT ignored (a child keeps an ignored SIGINT, and Python then
+    # installs no KeyboardInterrupt handler), instead of dying mid-write with tracebacks of their
+    # own; and they log errors only (their cancellation warnings are not the user's business).
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address=":0", host="127.0.0.1", silence_logs=logging.ERROR)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     client = distributed.Client(cluster, set_as_default=False)
     return Engine(client, cluster)
 
