@@ -462,3 +462,187 @@ def test_white_furnace_with_conserve_energy(scalar, small_table_path, rng):
     mean, err = albedo(mi.load_dict(dict(props, diffuse_reflectance=0.0, specular_reflectance=1.0)), grazing,
                        mi.TransportMode.Importance)
     assert mean > 1.0 + 4 * err
+
+
+# --- every variant: mono, RGB, spectral, polarised ------------------------------------------------
+
+VARIANTS = """
+import sys, json, numpy as np
+import mitsuba as mi, drjit as dr
+path = sys.argv[1]
+out = {}
+for variant in sys.argv[2:]:
+    mi.set_variant(variant)
+    import fibertab.loaders.mitsuba_plugin as plugin
+    plugin.register()
+    from fibertab.loaders.table import load
+    rng = np.random.default_rng(1)
+    def upper(n):
+        t, p = rng.uniform(-1.4, 1.4, n), rng.uniform(-1.4, 1.4, n)
+        return np.stack([np.sin(t), np.cos(t) * np.sin(p), np.cos(t) * np.cos(p)], -1)
+    L, V = upper(30), upper(30)
+    kd = {"type": "rgb", "value": [0.8, 0.45, 0.2]}
+    fib = mi.load_dict({"type": "fibertab", "filename": path, "height": 0.5, "diffuse_reflectance": kd,
+                        "specular_reflectance": 0.0})
+    mixed = mi.load_dict({"type": "fibertab", "filename": path, "height": 0.5, "diffuse_reflectance": kd,
+                          "specular_reflectance": {"type": "rgb", "value": [0.2, 0.3, 0.4]}})
+    ref = mi.load_dict({"type": "diffuse", "reflectance": kd})  # Mitsuba's own upsampling of the colour
+    ctx = mi.BSDFContext()
+    ds = load(path).eval(L, V, 0.5)
+    err, weight_err = 0.0, 0.0
+    for k, (l, v) in enumerate(zip(L, V)):
+        si = dr.zeros(mi.SurfaceInteraction3f)
+        si.wi = mi.Vector3f(*map(float, v))
+        si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+        if mi.is_spectral:
+            si.wavelengths = type(si.wavelengths)(450.0, 520.0, 580.0, 650.0)
+        wo = mi.Vector3f(*map(float, l))
+        a = np.array(fib.eval(ctx, si, wo)).ravel()
+        b = np.array(ref.eval(ctx, si, wo)).ravel()
+        on = np.abs(b) > 1e-6  # the colour's channels (a polarised value's Mueller element [0, 0])
+        want = ds[k, 0] / l[2]  # fibertab / Lambert = I_d / cos θ_o in every channel
+        err = max(err, float(np.abs(a[on] / b[on] - want).max()) / max(want, 1e-3))
+        assert np.all(a[~on] == 0)
+        bs, w = mixed.sample(ctx, si, 0.3, mi.Point2f(0.4, 0.7))
+        value, pdf = mixed.eval_pdf(ctx, si, bs.wo)
+        w, value = np.array(w).ravel(), np.array(value).ravel()
+        weight_err = max(weight_err, float(np.abs(w - value / float(np.array(pdf).ravel()[0])).max()))
+    scene = mi.load_dict({
+        "type": "scene", "integrator": {"type": "path", "max_depth": 2},
+        "sensor": {"type": "orthographic", "film": {"type": "hdrfilm", "width": 8, "height": 8,
+                                                     "pixel_format": "luminance" if mi.is_monochromatic else "rgb"},
+                   "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 4], target=[0, 0, 0], up=[0, 1, 0]),
+                   "sampler": {"type": "independent", "sample_count": 4}},
+        "sky": {"type": "constant", "radiance": 1.0},
+        "ball": {"type": "sphere", "bsdf": {"type": "fibertab", "filename": path, "height": 1.0,
+                                            "diffuse_reflectance": kd, "specular_reflectance": 0.3}}})
+    img = np.array(mi.render(scene, spp=4))
+    out[variant] = {"eval_err": err, "weight_err": weight_err, "finite": bool(np.isfinite(img).all()),
+                    "centre": float(img[3:5, 3:5].mean())}
+print()
+print(json.dumps(out))
+"""
+
+
+def _run_variants(path, variants):
+    env = dict(os.environ)
+    if _libllvm() is not None:
+        env["DRJIT_LIBLLVM_PATH"] = _libllvm()
+    proc = subprocess.run([sys.executable, "-c", VARIANTS, str(path), *variants], capture_output=True, text=True,
+                          timeout=900, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert set(res) == set(variants)
+    for variant, r in res.items():
+        # the colours upsampled as Mitsuba's own diffuse BSDF does it, in every channel
+        assert r["eval_err"] < 1e-5, (variant, r)
+        assert r["weight_err"] < 1e-4, (variant, r)
+        assert r["finite"] and 0.05 < r["centre"] < 1.0, (variant, r)
+
+
+def test_scalar_spectral_and_polarised_variants(small_table_path):
+    """scalar_spectral and scalar_spectral_polarized (a child process): eval equals Mitsuba's
+    diffuse BSDF times I_d / cos θ_o at every wavelength, sample()'s weight is eval/pdf, and a
+    path-traced sphere renders."""
+    _run_variants(small_table_path, ["scalar_spectral", "scalar_spectral_polarized"])
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(_libllvm() is None, reason="Dr.Jit's llvm variants need libLLVM 19 (apt-get install -y libllvm19)")
+def test_jit_mono_spectral_and_polarised_variants(small_table_path):
+    _run_variants(small_table_path, ["llvm_ad_mono", "llvm_ad_spectral", "llvm_ad_mono_polarized",
+                                     "llvm_ad_spectral_polarized"])
+
+
+def test_traverse_lists_the_colours_height_and_rotation(scalar, small_table_path):
+    bsdf = mi.load_dict({"type": "fibertab", "filename": str(small_table_path), "height": 0.7, "rotation": 20.0,
+                         "diffuse_reflectance": {"type": "rgb", "value": KD}, "specular_reflectance": KS,
+                         "topology": {"type": "uniform", "value": 0.3}})
+    params = mi.traverse(bsdf)
+    assert {"diffuse_reflectance.value", "specular_reflectance.value", "topology.value", "height",
+            "rotation"} <= set(params.keys())
+    assert params["height"] == pytest.approx(0.7) and params["rotation"] == pytest.approx(20.0)
+    assert list(params["diffuse_reflectance.value"]) == pytest.approx(KD)
+    # the colours are textures of their own, writable here too; the numbers are read-only in scalar variants
+    assert params.flags("height") & mi.ParamFlags.ReadOnly
+    params["specular_reflectance.value"] = 0.0
+    params.update()
+    L, V = np.array([0.1, 0.2, 0.97]), np.array([-0.2, 0.1, 0.97])
+    ds = load(small_table_path).eval(L[None] / np.linalg.norm(L), V[None] / np.linalg.norm(V), 0.7)
+    got = _eval(bsdf, L / np.linalg.norm(L), V / np.linalg.norm(V))
+    assert got[1] < np.array(KD)[1] * ds[0, 0] / np.pi * 1.5  # the specular is gone
+
+
+TRAVERSE = """
+import sys, json, numpy as np
+import mitsuba as mi, drjit as dr
+mi.set_variant("llvm_ad_rgb")
+import fibertab.loaders.mitsuba_plugin as plugin
+plugin.register()
+from fibertab.loaders.table import load
+path = sys.argv[1]
+bsdf = mi.load_dict({"type": "fibertab", "filename": path, "height": 0.7, "rotation": 10.0,
+                     "diffuse_reflectance": 1.0, "specular_reflectance": 1.0})
+params = mi.traverse(bsdf)
+flags = {k: int(params.flags(k)) for k in params.keys()}
+L, V = np.array([0.3, 0.2, 0.93]), np.array([-0.2, 0.25, 0.95])
+L, V = L / np.linalg.norm(L), V / np.linalg.norm(V)
+si = dr.zeros(mi.SurfaceInteraction3f)
+si.wi = mi.Vector3f(*map(float, V))
+si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
+def value():
+    return bsdf.eval(mi.BSDFContext(), si, mi.Vector3f(*map(float, L)))[0]
+params["height"] = mi.Float(1.2)
+params["rotation"] = mi.Float(0.0)
+params.update()
+table = load(path)
+ds = table.eval(L[None], V[None], 1.2)
+set_err = abs(float(value()[0]) - float(ds[0, 0] / np.pi + ds[0, 1]))
+grads = {}
+for key, h in (("height", 1e-3), ("rotation", 1e-2)):
+    x = params[key]
+    dr.enable_grad(x)
+    params.update()
+    y = value()
+    dr.backward(y)
+    g = float(dr.grad(x)[0])
+    dr.disable_grad(x)
+    base = float(x[0])
+    vals = []
+    for s in (1, -1):
+        params[key] = mi.Float(base + s * h)
+        params.update()
+        vals.append(float(value()[0]))
+    params[key] = mi.Float(base)
+    params.update()
+    grads[key] = [g, (vals[0] - vals[1]) / (2 * h)]
+try:
+    params["height"] = mi.Float(2.5)
+    params.update()
+    refused = ""
+except Exception as exc:
+    refused = str(exc)
+print()
+print(json.dumps({"keys": sorted(params.keys()), "flags": flags, "set_err": set_err, "grads": grads,
+                  "refused": refused.splitlines()[-1] if refused else ""}))
+"""
+
+
+@pytest.mark.skipif(_libllvm() is None, reason="Dr.Jit's llvm variants need libLLVM 19 (apt-get install -y libllvm19)")
+def test_traverse_sets_and_differentiates_the_height_and_rotation(small_table_path):
+    """llvm_ad_rgb, in a child process: the height and the rotation are differentiable scene
+    parameters; setting them changes what eval returns to the loader's value there, and Dr.Jit's
+    gradient through the JIT lookup matches central differences."""
+    env = dict(os.environ, DRJIT_LIBLLVM_PATH=_libllvm())
+    proc = subprocess.run([sys.executable, "-c", TRAVERSE, str(small_table_path)], capture_output=True, text=True,
+                          timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert {"height", "rotation", "diffuse_reflectance.value", "specular_reflectance.value"} <= set(res["keys"])
+    for key in ("height", "rotation"):
+        assert not res["flags"][key] & int(mi.ParamFlags.ReadOnly)
+        assert not res["flags"][key] & int(mi.ParamFlags.NonDifferentiable)
+    assert res["set_err"] < 1e-5
+    for key, (ad, fd) in res["grads"].items():
+        assert ad != 0.0 and ad == pytest.approx(fd, rel=2e-2, abs=1e-4), (key, ad, fd)
+    assert "height must lie in [0, √3]" in res["refused"]

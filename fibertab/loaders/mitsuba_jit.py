@@ -105,13 +105,13 @@ class JitTable:
         return idx, off, w
 
     def _alpha(self, sp: dict[str, Any], idx: list[Any], w: list[Any], kd: Any, ks: Any) -> Any:
+        """The probability of the lobe: k_s a_s / (k_d a_d + k_s a_s), the albedos a at (out, H)."""
         dr, mi = self.dr, self.mi
         a_d = sum(wc * dr.gather(mi.Float, sp["a_d"], ic) for ic, wc in zip(idx, w))
         a_s = sum(wc * dr.gather(mi.Float, sp["a_s"], ic) for ic, wc in zip(idx, w))
-        kdm = (kd[0] + kd[1] + kd[2]) / 3.0
-        ksm = (ks[0] + ks[1] + ks[2]) / 3.0
-        spec = ksm * a_s
-        tot = kdm * a_d + spec
+        # kd, ks: the colours' means over their channels (the plugin's _colours)
+        spec = ks * a_s
+        tot = kd * a_d + spec
         return dr.select(tot > 0.0, spec / dr.select(tot > 0.0, tot, 1.0), 0.0)
 
     def _cell(self, sp: dict[str, Any], a: Any, b: Any) -> tuple[Any, Any]:

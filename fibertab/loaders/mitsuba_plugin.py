@@ -145,7 +145,20 @@ def _make_class(mi: Any) -> type:
     from fibertab.loaders.shading import INV_PI
 
     jit = not variant_is_scalar(mi.variant())
+    polarized = bool(mi.is_polarized)
     F = mi.BSDFFlags
+
+    def black() -> Any:
+        return mi.UnpolarizedSpectrum(0.0)
+
+    def radiance(value: Any) -> Any:
+        # the variant's Spectrum: a polarised one gets the depolariser, as Mitsuba's diffuse does
+        return mi.depolarizer(value) if polarized else value
+
+    def mean(colour: Any) -> Any:
+        # the mean over the colour channels (1 in mono, 3 in RGB, the wavelengths in spectral)
+        n = len(colour)
+        return sum(colour[k] for k in range(n)) / n
     diffuse_flags = F.DiffuseReflection | F.FrontSide
     glossy_flags = F.GlossyReflection | F.FrontSide | F.Anisotropic
 
@@ -200,6 +213,33 @@ def _make_class(mi: Any) -> type:
                 self._upload()
             self.m_components = [diffuse_flags, glossy_flags]
             self.m_flags = diffuse_flags | glossy_flags
+            if jit:  # Dr.Jit values, so that mi.traverse can set them and differentiate through them
+                self.height = mi.Float(self.height)
+                if isinstance(self.rotation, float):
+                    self.rotation = mi.Float(self.rotation)
+
+        # --- scene parameters (mi.traverse) -------------------------------------------------
+
+        def traverse(self, callback: Any) -> None:
+            """The colours, the topology map, the height and the rotation, differentiable in JIT
+            variants (where they are Dr.Jit values; in scalar variants the numbers are read-only),
+            and the height only where the table has an H axis."""
+            D = +mi.ParamFlags.Differentiable
+            fixed = +mi.ParamFlags.ReadOnly | +mi.ParamFlags.NonDifferentiable
+            callback.put("diffuse_reflectance", self.kd, D)
+            callback.put("specular_reflectance", self.ks, D)
+            if self.topology is not None:
+                callback.put("topology", self.topology, D)
+            callback.put("height", self.height, D if jit and self.table.has_height else fixed)
+            if self.rotation is not None:
+                number = not isinstance(self.rotation, mi.Texture)
+                callback.put("rotation", self.rotation, fixed if number and not jit else D)
+
+        def parameters_changed(self, keys: Any = ()) -> None:
+            if "height" in keys:
+                h = dr.detach(self.height)
+                if not bool(dr.all((h >= 0.0) & (h <= SQRT3 + 1e-6), axis=None)):
+                    raise ParameterError(f"height must lie in [0, √3]; got {h}")
 
         # --- the fibre frame ---------------------------------------------------------------
 
@@ -218,7 +258,7 @@ def _make_class(mi: Any) -> type:
                 return dr.select(ok, a.x / dr.select(ok, r, 1.0), 1.0), dr.select(ok, a.y / dr.select(ok, r, 1.0), 0.0)
             angle: Any = 0.5 * math.pi if self.tangent == "dpdv" else 0.0
             if self.rotation is not None:
-                rot = self.rotation if isinstance(self.rotation, float) else self.rotation.eval_1(si, active)
+                rot = self.rotation.eval_1(si, active) if isinstance(self.rotation, mi.Texture) else self.rotation
                 angle = angle + rot * (math.pi / 180.0)
             if isinstance(angle, float):
                 return math.cos(angle), math.sin(angle)
@@ -289,25 +329,25 @@ def _make_class(mi: Any) -> type:
             cos_o = mi.Frame3f.cos_theta(wo)
             active = active & (cos_i > 0.0) & (cos_o > 0.0)
             if not (has_d or has_s) or (not jit and not active):
-                return mi.Color3f(0.0)
+                return radiance(black())
             importance = ctx.mode == mi.TransportMode.Importance
             c, s = self._frame(si, active)
             L, V = (si.wi, wo) if importance else (wo, si.wi)
             L, V = self._to_fibre(L, c, s), self._to_fibre(V, c, s)
             i_d, i_s = self._intensities(self._H(si, active), L, V, active)
-            value = mi.Color3f(0.0)
+            value = black()
             if has_d:
                 value = value + self.kd.eval(si, active) * (i_d * INV_PI)
             if has_s:
                 value = value + self.ks.eval(si, active) * i_s
             if importance:  # f(L = wi, V = wo)·cos θ_o
                 value = value * dr.select(active, cos_o / self._cos_light(L), 0.0)
-            return dr.select(active, value, 0.0)
+            return radiance(dr.select(active, value, 0.0))
 
         def _colours(self, si: Any, active: Any, has_d: bool, has_s: bool) -> tuple[Any, Any]:
-            kd = self.kd.eval(si, active) if has_d else mi.Color3f(0.0)
-            ks = self.ks.eval(si, active) if has_s else mi.Color3f(0.0)
-            return kd, ks
+            kd = self.kd.eval(si, active) if has_d else black()
+            ks = self.ks.eval(si, active) if has_s else black()
+            return mean(kd), mean(ks)
 
         def pdf(self, ctx: Any, si: Any, wo: Any, active: Any = True) -> Any:
             has_d, has_s = self._enabled(ctx)
@@ -324,8 +364,7 @@ def _make_class(mi: Any) -> type:
                 p = self.j.pdf(mode, out, other, kd, ks, H, active, self.sampling)
             else:
                 p = self.table.pdf_one((out[0], out[1], out[2]), (other[0], other[1], other[2]),
-                                       (kd[0] + kd[1] + kd[2]) / 3.0, (ks[0] + ks[1] + ks[2]) / 3.0,
-                                       float(H), mode, self.sampling)
+                                       float(kd), float(ks), float(H), mode, self.sampling)
             return dr.select(active, p, 0.0)
 
         def eval_pdf(self, ctx: Any, si: Any, wo: Any, active: Any = True) -> tuple[Any, Any]:
@@ -337,7 +376,7 @@ def _make_class(mi: Any) -> type:
             active = active & (cos_i > 0.0)
             bs = dr.zeros(mi.BSDFSample3f)
             if not (has_d or has_s) or (not jit and not active):
-                return bs, mi.Color3f(0.0)
+                return bs, radiance(black())
             c, s = self._frame(si, active)
             out = self._to_fibre(si.wi, c, s)
             mode = "importance" if ctx.mode == mi.TransportMode.Importance else "radiance"
@@ -347,8 +386,7 @@ def _make_class(mi: Any) -> type:
                 w, lobe = self.j.sample(mode, out, kd, ks, H, sample1, sample2, active, self.sampling)
             else:
                 wf, lobe = self.table.draw_one((out[0], out[1], out[2]), (sample1, sample2[0], sample2[1]),
-                                               (kd[0] + kd[1] + kd[2]) / 3.0, (ks[0] + ks[1] + ks[2]) / 3.0,
-                                               float(H), mode, self.sampling)
+                                               float(kd), float(ks), float(H), mode, self.sampling)
                 w = mi.Vector3f(*wf)
             bs.wo = self._from_fibre(w, c, s)
             bs.eta = 1.0
