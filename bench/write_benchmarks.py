@@ -1,6 +1,7 @@
 """Run the benchmarks and write their output, verbatim, into BENCHMARKS.md.
 
     python bench/write_benchmarks.py          # writes BENCHMARKS.md at the top of the checkout
+    python bench/write_benchmarks.py --only bench_first_build.py   # reruns that section, keeps the others
 
 Each section names the command that produced it; rerun this script to refresh every figure.
 Run it on a quiet machine: other processes on the same cores lower the OpenCL figures.
@@ -60,6 +61,11 @@ one after the other in one process and by a new `fibertab export` process each (
 loop pays). Each worker's PoCL already uses every core, so a second worker on the same cores
 overlaps one table's compression and writing with another's kernel, no more; more machines or
 devices are what a sweep scales with."""),
+    ("The first export on a machine",
+     ["bench_first_build.py"],
+     """What the first `fibertab export` on a machine pays to build its OpenCL kernels, which PoCL
+(and pyopencl) then cache for every later export: the default export in a child process with
+empty caches, then three times with them filled (`bench/bench_first_build.py`)."""),
 ]
 
 
@@ -85,7 +91,38 @@ def as_markdown(text: str) -> list[str]:
     return [ln for ln in lines[:-1]]
 
 
+def _sections(text: str) -> tuple[list[str], dict[str, list[str]]]:
+    """The lines before the first section, and each section's lines by its title."""
+    head: list[str] = []
+    sections: dict[str, list[str]] = {}
+    current = head
+    for line in text.splitlines():
+        if line.startswith("## "):
+            current = sections.setdefault(line[3:].strip(), [])
+        current.append(line)
+    return head, sections
+
+
+def section(title: str, script: str, args: list[str], text: str) -> list[str]:
+    print(f"running {script} ...", file=sys.stderr)
+    result = run(script, *args)
+    return [f"## {title}", "", text, "", f"`python bench/{' '.join([script, *args])}`", ""] + as_markdown(result) + [""]
+
+
 def main() -> None:
+    if sys.argv[1:2] == ["--only"]:  # rerun the sections of the given scripts, keep the others as they are
+        scripts = set(sys.argv[2:])
+        path = ROOT / "BENCHMARKS.md"
+        head, old = _sections(path.read_text() if path.exists() else "# Benchmarks\n")
+        out = list(head)
+        for title, (script, *args), text in SECTIONS:
+            if script in scripts:
+                out += section(title, script, args, text)
+            elif title in old:
+                out += old[title]
+        path.write_text("\n".join(out).rstrip() + "\n")
+        print(f"wrote {path}", file=sys.stderr)
+        return
     out = ["# Benchmarks", "",
            f"Written by `python bench/write_benchmarks.py` on {time.strftime('%Y-%m-%d')} "
            f"({platform.machine()}, Python {platform.python_version()}). Every figure below is the "
@@ -94,10 +131,7 @@ def main() -> None:
     for title, (script, *args), text in SECTIONS:
         if not (HERE / script).exists():
             continue
-        print(f"running {script} ...", file=sys.stderr)
-        result = run(script, *args)
-        out += [f"## {title}", "", text, "", f"`python bench/{' '.join([script, *args])}`", ""]
-        out += as_markdown(result) + [""]
+        out += section(title, script, args, text)
     (ROOT / "BENCHMARKS.md").write_text("\n".join(out).rstrip() + "\n")
     print(f"wrote {ROOT / 'BENCHMARKS.md'}", file=sys.stderr)
 

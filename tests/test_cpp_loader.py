@@ -182,3 +182,52 @@ def test_example_program_builds_and_runs(tables, tmp_path):
     want = fibertab.load(tables["5d"]).eval_angles(*np.radians([25, 40, -20, -5]), 0.8)
     np.testing.assert_allclose([d, s], want, rtol=1e-8)
     assert "hast2006" in proc.stdout and "H[4:" in proc.stdout
+
+
+def test_python_m_prints_the_include_folder():
+    import os
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "fibertab.loaders.cpp"], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    folder = Path(proc.stdout.strip())
+    assert (folder / "fibertab.hpp").is_file() and (folder / "example.cpp").is_file()
+    from fibertab.loaders.cpp import include_dir
+
+    assert folder == include_dir() == HEADER.parent
+
+
+def _documented_builds() -> list[str]:
+    """The g++ command lines that README.md and docs/FORMAT.md give for a program of one's own."""
+    import re
+
+    found = []
+    for doc in (ROOT / "README.md", FORMAT_MD):
+        for m in re.finditer(r"g\+\+ -std=c\+\+17[^`\n]*app\.cpp[^`\n]*", doc.read_text(encoding="utf-8")):
+            found.append(m.group(0).strip())
+    return found
+
+
+@pytest.mark.slow
+def test_the_documented_g_plus_plus_lines_build_a_program_elsewhere(tables, tmp_path):
+    """Each documented build line, run in a folder of its own on a copy of example.cpp (app.cpp),
+    finds the header by itself (through ``python -m fibertab.loaders.cpp``) and builds a program
+    that reads a table."""
+    import os
+    import sys
+
+    lines = _documented_builds()
+    assert len(lines) >= 2, lines
+    shutil.copy(ROOT / "fibertab" / "loaders" / "cpp" / "example.cpp", tmp_path / "app.cpp")
+    env = {**os.environ, "PYTHONPATH": str(ROOT),
+           "PATH": os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])}
+    _compile(ROOT / "tests" / "cpp" / "probe.cpp", tmp_path / "unused")  # skips where g++ or a library is missing
+    for line in dict.fromkeys(lines):
+        exe = tmp_path / "app"
+        proc = subprocess.run(["bash", "-c", f"{line} -o {exe}"], cwd=tmp_path, capture_output=True, text=True,
+                              env=env, timeout=300)
+        assert proc.returncode == 0, (line, proc.stderr[-2000:])
+        run = subprocess.run([str(exe), str(tables["5d"])], capture_output=True, text=True, timeout=60)
+        assert run.returncode == 0 and "intensity table of hast2006" in run.stdout, run.stdout + run.stderr
+        exe.unlink()

@@ -155,8 +155,10 @@ def test_refuses_truncated_file(small_table_path, tmp_path):
 def test_no_overwrite_without_force(small_tab, tmp_path):
     p = tmp_path / "t.exr"
     p.write_bytes(b"precious")
-    with pytest.raises(TableFileError, match="exists"):
+    with pytest.raises(TableFileError, match="exists") as info:
         exrio.write_table(p, small_tab)
+    # the library's words, not the command line's: a Python caller has no --force
+    assert str(info.value).endswith("exists; pass overwrite=True to replace it") and "--force" not in str(info.value)
     assert p.read_bytes() == b"precious"
     exrio.write_table(p, small_tab, overwrite=True)
     assert exrio.read_table(p).meta["model"]["name"] == "hast2006"

@@ -646,3 +646,26 @@ def test_traverse_sets_and_differentiates_the_height_and_rotation(small_table_pa
     for key, (ad, fd) in res["grads"].items():
         assert ad != 0.0 and ad == pytest.approx(fd, rel=2e-2, abs=1e-4), (key, ad, fd)
     assert "height must lie in [0, √3]" in res["refused"]
+
+
+def test_a_scene_file_loads_through_python_after_register(scalar, small_table_path, tmp_path):
+    """What the README says instead of `mitsuba scene.xml`: mi.load_file after register()."""
+    scene = tmp_path / "scene.xml"
+    scene.write_text(f"""<scene version="3.0.0">
+    <integrator type="direct"/>
+    <sensor type="orthographic">
+        <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <film type="hdrfilm"><integer name="width" value="8"/><integer name="height" value="8"/></film>
+    </sensor>
+    <emitter type="constant"><rgb name="radiance" value="1"/></emitter>
+    <shape type="sphere">
+        <bsdf type="fibertab"><string name="filename" value="{small_table_path.name}"/>
+            <float name="height" value="0.5"/></bsdf>
+    </shape>
+</scene>
+""")
+    import shutil
+
+    shutil.copy(small_table_path, tmp_path / small_table_path.name)  # found beside the scene, by the resolver
+    img = np.array(mi.render(mi.load_file(str(scene)), spp=4))
+    assert np.isfinite(img).all() and img[3:5, 3:5].mean() > 0.05

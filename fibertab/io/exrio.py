@@ -84,7 +84,7 @@ def check_writable(path: str | os.PathLike[str], overwrite: bool) -> Path:
     if path.is_dir():
         raise TableFileError(f"'{path}' is a folder, not a file name")
     if path.exists() and not overwrite:
-        raise TableFileError(f"'{path}' exists; pass --force (overwrite=True) to replace it")
+        raise TableFileError(f"'{path}' exists; pass overwrite=True to replace it")
     if not os.access(folder, os.W_OK):
         raise TableFileError(f"the output folder '{folder}' is not writable")
     return path
