@@ -29,7 +29,7 @@ def cli() -> None:
 
     \b
     Options mean the same in every command that has them (where a command differs, its line says so):
-      -o, --output FILE        the file written (export: the table; render: the figure; plot: the PNG);
+      -o, --output FILE        the file written (export's table, render's figure, plot's PNG);
                                sweep: -o FOLDER, the folder of the tables and their manifest
       -f, --force              replace an existing output file; sweep has none: it skips the tables
                                its manifest verifies and rewrites the others
