@@ -14,10 +14,12 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import struct
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, BinaryIO, Callable, Iterator
 
 import numpy as np
 from numpy.typing import NDArray
@@ -234,6 +236,149 @@ def stream_table(path: str | os.PathLike[str], spec: Any, device: str, *, overwr
             raise TableFileError(f"writing '{path}': {done} of its {height} rows were written")
 
 
+#: EXR compression codes (the header's ``compression`` byte) by name, as FORMAT.md §3 names them
+COMPRESSION_NAMES = {0: "none", 1: "rle", 2: "zips", 3: "zip", 4: "piz", 5: "pxr24", 6: "b44", 7: "b44a",
+                     8: "dwaa", 9: "dwab"}
+#: the lossless compressions a table may use (FORMAT.md §3), and the scanlines per chunk of each
+LOSSLESS = {0: 1, 1: 1, 2: 1, 3: 16, 4: 32}
+#: the bits of the EXR version field that mark a tiled, a deep or a multi-part file
+_NOT_SINGLE_SCANLINE = 0x200 | 0x800 | 0x1000
+
+
+@dataclass
+class RawLayout:
+    """What a table's own bytes say about where its pixels are: read without OpenEXR, so that
+    both loaders check the same things the same way (FORMAT.md §3, R49, R53)."""
+
+    compression: int
+    y_min: int
+    y_max: int
+    header_end: int  # the offset table starts here
+    size: int  # of the file, in bytes
+    types: dict[bytes, int]  # channel name -> EXR pixel type (0 uint, 1 half, 2 float)
+
+    @property
+    def chunks(self) -> int:
+        lines = LOSSLESS[self.compression]
+        return (self.y_max - self.y_min + lines) // lines
+
+
+def _cstring(fh: BinaryIO, limit: int = 256) -> bytes | None:
+    out = bytearray()
+    while len(out) <= limit:
+        c = fh.read(1)
+        if not c:
+            return None
+        if c == b"\0":
+            return bytes(out)
+        out += c
+    return None
+
+
+def raw_layout(path: str | os.PathLike[str]) -> RawLayout | None:
+    """The compression, data window rows and end of the header of a single-part scanline EXR,
+    parsed from its bytes; None for any other file (or one too damaged to say: OpenEXR then
+    names the fault)."""
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+        if len(head) < 8 or int.from_bytes(head[4:8], "little") & _NOT_SINGLE_SCANLINE:
+            return None
+        compression = window = types = None
+        while True:
+            name = _cstring(fh)
+            if name is None:
+                return None
+            if not name:
+                break
+            kind = _cstring(fh)
+            raw = fh.read(4)
+            if kind is None or len(raw) < 4:
+                return None
+            size = int.from_bytes(raw, "little", signed=True)
+            if size < 0:
+                return None
+            if name == b"compression" and kind == b"compression" and size == 1:
+                compression = fh.read(1)[0] if size == 1 else None
+            elif name == b"dataWindow" and kind == b"box2i" and size == 16:
+                window = struct.unpack("<4i", fh.read(16))
+            elif name == b"channels" and kind == b"chlist":
+                types = _chlist(fh.read(size))
+            else:
+                fh.seek(size, os.SEEK_CUR)
+        end = fh.tell()
+        total = os.fstat(fh.fileno()).st_size
+    if compression is None or window is None or types is None or end > total or window[3] < window[1]:
+        return None
+    return RawLayout(compression, window[1], window[3], end, total, types)
+
+
+def _chlist(raw: bytes) -> dict[bytes, int] | None:
+    # name NUL, int32 pixel type, uint8 pLinear, 3 reserved, int32 x and y sampling; a NUL ends it
+    out: dict[bytes, int] = {}
+    pos = 0
+    while pos < len(raw) and raw[pos] != 0:
+        end = raw.find(b"\0", pos)
+        if end < 0 or end + 17 > len(raw):
+            return None
+        out[raw[pos:end]] = int.from_bytes(raw[end + 1:end + 5], "little", signed=True)
+        pos = end + 17
+    return out
+
+
+def chunk_fault(path: str | os.PathLike[str], lay: RawLayout) -> str | None:
+    """Why the file cannot hold the pixels its header declares, from its offset table: a chunk
+    missing (offset 0, as an interrupted write leaves it) or beyond the end of the file (a
+    truncated copy). Reads 8 bytes per chunk, and the last chunk's 8-byte leader."""
+    n = lay.chunks
+    start = lay.header_end
+    if start + 8 * n > lay.size:
+        return f"the file ends at byte {lay.size}, inside its offset table of {n} chunks"
+    last, last_k = -1, -1
+    with open(path, "rb") as fh:
+        fh.seek(start)
+        done = 0
+        while done < n:
+            k = min(n - done, 1 << 17)
+            offsets = np.frombuffer(fh.read(8 * k), dtype="<u8")
+            bad = (offsets < start + 8 * n) | (offsets > lay.size - 8)
+            if bad.any():
+                i = int(np.argmax(bad))
+                return f"chunk {done + i} of {n} is missing or lies beyond the end of the file ({lay.size} bytes)"
+            top = int(np.argmax(offsets))
+            if int(offsets[top]) > last:
+                last, last_k = int(offsets[top]), done + top
+            done += k
+        fh.seek(last)
+        _, packed = struct.unpack("<ii", fh.read(8))
+    if packed < 0 or last + 8 + packed > lay.size:
+        return f"chunk {last_k} of {n} is missing or lies beyond the end of the file ({lay.size} bytes)"
+    return None
+
+
+@contextlib.contextmanager
+def quiet_fds() -> Iterator[list[str]]:
+    """Run a block with the process' stdout and stderr (file descriptors 1 and 2) captured: the
+    OpenEXR library prints its own warnings there ("Exception raised reading pixel data ...").
+    Yields a list that holds the captured lines afterwards (the first one is a refusal's reason)."""
+    lines: list[str] = []
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with tempfile.TemporaryFile() as sink:
+        try:
+            os.dup2(sink.fileno(), 1)
+            os.dup2(sink.fileno(), 2)
+            yield lines
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            sink.seek(0)
+            lines.extend(ln.strip() for ln in sink.read().decode("utf-8", "replace").splitlines() if ln.strip())
+
+
 def _sniff(path: Path) -> None:
     try:
         with open(path, "rb") as fh:
@@ -253,22 +398,45 @@ _STORAGE_NAMES = {"tiledimage": "tiled", "deepscanline": "deep scanline", "deept
 
 
 def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The checked JSON document of a table file, without reading its pixels.
+    """The checked JSON document of a table file, without reading its pixels (see :func:`inspect`)."""
+    return inspect(path).doc
+
+
+@dataclass
+class Inspected:
+    """A table file's checked header: its document, where its pixels lie, their types."""
+
+    doc: dict[str, Any]
+    layout: RawLayout
+    types: dict[str, str]  # channel -> "float32", "float16" or "uint32"
+
+
+def inspect(path: str | os.PathLike[str]) -> Inspected:
+    """The checked header of a table file, without reading its pixels.
 
     Refuses, with the messages of docs/FORMAT.md §10, anything but a single-part scanline EXR with
-    the channels diffuse and specular, a valid document and a data window of the layout's size.
+    the channels diffuse and specular, a valid document and a data window of the layout's size,
+    stored with a lossless compression, whose offset table says every chunk of pixels is in the
+    file.
     """
     OpenEXR = _openexr()
     path = Path(path)
     _sniff(path)
+    lay = raw_layout(path)
+    if lay is not None and lay.compression not in LOSSLESS:
+        name = COMPRESSION_NAMES.get(lay.compression, f"code {lay.compression}")
+        raise CorruptFileError(f"'{path}': its pixels are {name}-compressed; a table uses a lossless compression "
+                               "(none, rle, zips, zip or piz)")
     try:
-        f = OpenEXR.File(str(path), header_only=True)
-        parts = len(f.parts)
-        header = f.header()
+        with quiet_fds() as said:
+            f = OpenEXR.File(str(path), header_only=True)
+            parts = len(f.parts)
+            header = f.header()
+            names = sorted(c.name for c in header["channels"])  # decoded here: R6 if not UTF-8
     except UnicodeDecodeError:  # an attribute's or a channel's name or a string attribute
         raise CorruptFileError(f"'{path}': its header holds text that is not UTF-8") from None
     except Exception as exc:
-        raise CorruptFileError(f"'{path}' is a damaged OpenEXR file: {exc}") from None
+        raise CorruptFileError(f"'{path}' is a damaged OpenEXR file: {exc or (said[0] if said else '')}") from None
     if parts != 1:
         raise CorruptFileError(f"'{path}' has {parts} parts; a table is a single-part file")
     storage = getattr(header.get("type"), "name", "scanlineimage")
@@ -285,14 +453,57 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise CorruptFileError(
             f"'{path}': the image is {width} x {height} pixels but its axes describe "
             f"{doc['layout']['width']} x {doc['layout']['height']}")
-    names = sorted(c.name for c in header["channels"])
     if names != ["diffuse", "specular"]:
         raise CorruptFileError(f"'{path}': the channels are {', '.join(names) or 'none'}, not diffuse and specular")
     for c in header["channels"]:
         if (c.xSampling, c.ySampling) != (1, 1):
             raise CorruptFileError(f"'{path}': channel {c.name} is subsampled ({c.xSampling} x {c.ySampling}); "
                                    "a table stores every pixel")
-    return doc
+    if lay is None:  # OpenEXR read a header that this module's parser could not: say so, read nothing
+        raise CorruptFileError(f"'{path}' is a damaged OpenEXR file: its header cannot be parsed")
+    fault = chunk_fault(path, lay)
+    if fault is not None:
+        raise CorruptFileError(f"'{path}': its pixels cannot be read (truncated or damaged): {fault}")
+    types = {k.decode("utf-8"): _TYPE_NAMES.get(v, f"type {v}") for k, v in lay.types.items()}
+    return Inspected(doc, lay, types)
+
+
+#: OpenEXR's pixel types as FORMAT.md §10 names them
+_TYPE_NAMES = {0: "uint32", 1: "float16", 2: "float32"}
+
+
+def read_rows(path: str | os.PathLike[str], head: Inspected,
+              block_bytes: int = 32 << 20, round_to: int = 1) -> Iterator[tuple[int, dict[str, NDArray[np.float32]]]]:
+    """The pixels of a checked table (``doc`` from :func:`read_header`), a block of whole rows at
+    a time, as float32 (half converts exactly): yields ``(first_row, {channel: rows × width})``.
+    ``head`` is the file's :func:`inspect`.
+
+    Only one block (about ``block_bytes`` per channel, a multiple of ``round_to`` rows) is held
+    at a time, so a loader that places each block where it belongs needs no second copy of the
+    table. Pixels that cannot be read raise R49 with OpenEXR's reason; its own printed warnings
+    are kept off stdout and stderr.
+    """
+    import Imath
+
+    OpenEXR = _openexr()
+    path = Path(path)
+    lay = head.layout
+    width, height = int(head.doc["layout"]["width"]), int(head.doc["layout"]["height"])
+    step = max(1, block_bytes // (4 * width))
+    step = max(round_to, step // round_to * round_to)
+    kind = Imath.PixelType(Imath.PixelType.FLOAT)
+    try:
+        with quiet_fds() as said:
+            f = OpenEXR.InputFile(str(path))
+        for y0 in range(0, height, step):
+            y1 = min(height, y0 + step)
+            with quiet_fds() as said:
+                raw = f.channels(["diffuse", "specular"], kind, lay.y_min + y0, lay.y_min + y1 - 1)
+            yield y0, {c: np.frombuffer(b, dtype=np.float32).reshape(y1 - y0, width)
+                       for c, b in zip(("diffuse", "specular"), raw)}
+    except (OSError, RuntimeError, ValueError, TypeError) as exc:
+        reason = str(exc) or (said[0] if said else "unknown")
+        raise CorruptFileError(f"'{path}': its pixels cannot be read (truncated or damaged): {reason}") from None
 
 
 def read_table(path: str | os.PathLike[str]) -> TableFile:
@@ -301,10 +512,12 @@ def read_table(path: str | os.PathLike[str]) -> TableFile:
     path = Path(path)
     doc = read_header(path)
     try:
-        f = OpenEXR.File(str(path), separate_channels=True)
-        chans = {name: np.asarray(ch.pixels) for name, ch in f.channels().items()}
+        with quiet_fds() as said:
+            f = OpenEXR.File(str(path), separate_channels=True)
+            chans = {name: np.asarray(ch.pixels) for name, ch in f.channels().items()}
     except Exception as exc:
-        raise CorruptFileError(f"'{path}': its pixels cannot be read (truncated or damaged): {exc}") from None
+        reason = str(exc) or (said[0] if said else "unknown")
+        raise CorruptFileError(f"'{path}': its pixels cannot be read (truncated or damaged): {reason}") from None
     shape = (doc["layout"]["height"], doc["layout"]["width"])
     for name, img in chans.items():
         if img.shape != shape:  # pragma: no cover - the header's data window and sampling are checked

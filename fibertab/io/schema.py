@@ -9,7 +9,7 @@ import json
 import math
 import os
 import platform
-import sys
+import re
 from datetime import datetime, timezone
 from typing import Any
 
@@ -31,6 +31,8 @@ MAX_CELLS = 1 << 34
 #: samples per axis a file may hold (a folded axis may hold 1: it unfolds to 2)
 MIN_AXIS_SAMPLES = 2
 MAX_AXIS_SAMPLES = 1 << 16
+#: where an axis' samples may lie (FORMAT.md §5, R54): the angles' closed range, and H's
+SAMPLE_RANGES = {"angle": (-0.5 * math.pi, 0.5 * math.pi, "[-π/2, π/2]"), HEIGHT_AXIS: (0.0, SQRT3, "[0, √3]")}
 #: the keys every document has (docs/FORMAT.md §5); any other key is informative and ignored
 REQUIRED_KEYS = ("model", "quantity", "pixel_type", "axes", "layout", "channels", "symmetry")
 PIXEL_TYPES = ("float32", "float16")
@@ -179,22 +181,149 @@ def _depth(text: str) -> int:
     return best
 
 
-def _no_constant(name: str) -> None:
-    raise ValueError(f"{name} is not JSON")
+#: integers (numbers written without a fraction or exponent) are exact in float64 up to this
+MAX_JSON_INTEGER = (1 << 53) - 1
+_WS = re.compile(rb"[ \t\n\r]*")
+_STRING = re.compile(rb'"(?:[^"\\\x00-\x1f]|\\["\\/bfnrt]|\\u[0-9a-fA-F]{4})*"')
+_NUMBER = re.compile(rb"-?(?:0|[1-9][0-9]*)(\.[0-9]+)?([eE][+-]?[0-9]+)?")
+_ESCAPE = re.compile(rb"\\(u[0-9a-fA-F]{4}|.)", re.S)
+_LITERALS = (b"true", b"false", b"null")
 
 
-def _finite_float(text: str) -> float:
-    v = float(text)
-    if not math.isfinite(v):
-        raise ValueError(f"number overflow parsing '{text}'")
-    return v
+def _unexpected(raw: bytes, at: int) -> str:
+    if at >= len(raw):
+        return f"byte {at}: the document ends early"
+    c = raw[at]
+    if c == 0:
+        return f"byte {at}: a NUL byte"
+    if at == 0 and raw.startswith(b"\xef\xbb\xbf"):
+        return "byte 0: a byte-order mark (U+FEFF)"
+    return f"byte {at}: unexpected character '{chr(c)}'" if 0x21 <= c <= 0x7e else f"byte {at}: unexpected byte 0x{c:02x}"
 
 
-def _finite_int(text: str) -> int:
-    v = int(text)
-    if abs(v) > sys.float_info.max:  # every number must be a finite float64
-        raise ValueError(f"number overflow parsing '{text[:40]}'")
-    return v
+def _string_fault(raw: bytes, at: int) -> str:
+    """Why the string starting at ``at`` is not a JSON string (it failed :data:`_STRING`)."""
+    i = at + 1
+    while i < len(raw):
+        c = raw[i]
+        if c == 0x22:  # pragma: no cover - a string that ends here matched _STRING
+            break
+        if c == 0:
+            return f"byte {i}: a NUL byte"
+        if c < 0x20:
+            return f"byte {i}: control character 0x{c:02x} in a string"
+        if c == 0x5c:
+            m = _ESCAPE.match(raw, i)
+            if m is None or not re.fullmatch(rb'\\(["\\/bfnrt]|u[0-9a-fA-F]{4})', m.group()):
+                return f"byte {i}: invalid escape in a string"
+            i = m.end()
+            continue
+        i += 1
+    return f"byte {len(raw)}: the document ends early"
+
+
+def _surrogate_fault(raw: bytes, start: int, end: int) -> str | None:
+    """A lone surrogate escape in the string ``raw[start:end]`` (its escapes are well formed)."""
+    high = None  # the offset of a high surrogate escape waiting for its low half
+    for m in _ESCAPE.finditer(raw, start, end):
+        code = int(m.group(1)[1:], 16) if m.group(1)[:1] == b"u" else None
+        if high is not None and (code is None or not 0xDC00 <= code <= 0xDFFF or m.start() != high + 6):
+            return f"byte {high}: a lone surrogate escape"
+        if high is not None:
+            high = None
+        elif code is not None and 0xD800 <= code <= 0xDBFF:
+            high = m.start()
+        elif code is not None and 0xDC00 <= code <= 0xDFFF:
+            return f"byte {m.start()}: a lone surrogate escape"
+    return None if high is None else f"byte {high}: a lone surrogate escape"
+
+
+def json_fault(raw: bytes) -> str | None:
+    """The first way the UTF-8 bytes ``raw`` break FORMAT.md §5's JSON rule, or None.
+
+    RFC 8259 strictly, plus: no byte-order mark, no lone surrogate escape, no duplicate key in
+    an object, every number finite in float64 and every integer within ±(2^53 − 1). The reason
+    names the byte offset; the C++ loader gives the same reason for the same bytes.
+    """
+    n = len(raw)
+    stack: list[set[str] | None] = []  # per open container: its keys (object) or None (array)
+    pos = _WS.match(raw, 0).end()
+    want_key = False
+    while True:
+        # a value (or, in an object, a key and its value) at pos
+        if want_key:
+            if pos >= n or raw[pos] != 0x22:
+                return _unexpected(raw, pos)
+            m = _STRING.match(raw, pos)
+            if m is None:
+                return _string_fault(raw, pos)
+            fault = _surrogate_fault(raw, pos, m.end())
+            if fault:
+                return fault
+            key = json.loads(m.group())
+            keys = stack[-1]
+            assert keys is not None
+            if key in keys:
+                return f"byte {pos}: duplicate key {_shown(key)}"
+            keys.add(key)
+            pos = _WS.match(raw, m.end()).end()
+            if pos >= n or raw[pos] != 0x3a:
+                return _unexpected(raw, pos)
+            pos = _WS.match(raw, pos + 1).end()
+            want_key = False
+        c = raw[pos] if pos < n else -1
+        if c == 0x7b or c == 0x5b:  # { [
+            stack.append(set() if c == 0x7b else None)
+            pos = _WS.match(raw, pos + 1).end()
+            close = 0x7d if c == 0x7b else 0x5d
+            if pos < n and raw[pos] == close:
+                stack.pop()
+                pos += 1
+            else:
+                want_key = c == 0x7b
+                continue
+        elif c == 0x22:
+            m = _STRING.match(raw, pos)
+            if m is None:
+                return _string_fault(raw, pos)
+            fault = _surrogate_fault(raw, pos, m.end())
+            if fault:
+                return fault
+            pos = m.end()
+        elif c == 0x2d or 0x30 <= c <= 0x39:
+            m = _NUMBER.match(raw, pos)
+            if m is None:
+                return f"byte {pos}: invalid number"
+            text = m.group().decode("ascii")
+            if m.group(1) is None and m.group(2) is None:
+                if abs(int(text)) > MAX_JSON_INTEGER:
+                    return f"byte {pos}: integer {text[:40]} beyond ±{MAX_JSON_INTEGER}"
+            elif not math.isfinite(float(text)):
+                return f"byte {pos}: number {text[:40]} beyond float64"
+            pos = m.end()
+        else:
+            for lit in _LITERALS:
+                if raw.startswith(lit, pos):
+                    pos += len(lit)
+                    break
+            else:
+                return _unexpected(raw, pos)
+        # after a value: a separator, the end of containers, or the end of the document
+        while True:
+            pos = _WS.match(raw, pos).end()
+            if not stack:
+                return None if pos == n else (f"byte {pos}: a NUL byte" if raw[pos] == 0
+                                              else f"byte {pos}: data after the document")
+            c = raw[pos] if pos < n else -1
+            if c == 0x2c:  # ,
+                pos = _WS.match(raw, pos + 1).end()
+                want_key = stack[-1] is not None
+                break
+            if c == (0x7d if stack[-1] is not None else 0x5d):
+                stack.pop()
+                pos += 1
+                continue
+            return _unexpected(raw, pos)
 
 
 def loads(text: Any, where: str) -> dict[str, Any]:
@@ -205,10 +334,10 @@ def loads(text: Any, where: str) -> dict[str, Any]:
         raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document is larger than {MAX_JSON_BYTES} bytes")
     if _depth(text) > MAX_JSON_DEPTH:
         raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document nests deeper than {MAX_JSON_DEPTH} levels")
-    try:
-        doc = json.loads(text, parse_constant=_no_constant, parse_float=_finite_float, parse_int=_finite_int)
-    except (ValueError, RecursionError) as exc:
-        raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document is not valid JSON ({exc})") from None
+    fault = json_fault(text.encode("utf-8", "surrogatepass"))
+    if fault is not None:
+        raise CorruptFileError(f"{where}: the '{JSON_ATTRIBUTE}' document is not valid JSON ({fault})")
+    doc = json.loads(text)  # cannot fail: json_fault accepts only what json.loads reads the same way
     return check(doc, where)
 
 
@@ -250,6 +379,8 @@ def _check_axis(obj: Any, where: str) -> Axis:
           f"axis {name}: 'domain' must be two numbers")
     ax = Axis.from_json(obj)  # every JSON number is finite (loads refuses overflows)
     _need(bool((ax.samples[1:] > ax.samples[:-1]).all()), where, f"axis {name}: samples must increase")
+    lo, hi, shown = SAMPLE_RANGES[HEIGHT_AXIS if name == HEIGHT_AXIS else "angle"]
+    _need(bool(ax.samples[0] >= lo and ax.samples[-1] <= hi), where, f"axis {name}: samples must lie in {shown}")
     return ax
 
 

@@ -601,10 +601,10 @@ def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conse
     checked before any pixel is read: a table larger than ``max_cells`` (unfolded) or than half
     the machine's memory is refused before memory is allocated for it.
     """
-    from fibertab.io.exrio import read_header, read_table
+    from fibertab.io.exrio import inspect
 
-    doc = read_header(path)
-    axes = doc["_axes"]
+    head = inspect(path)
+    doc, axes = head.doc, head.doc.pop("_axes")
     cells = unfolded_cells(axes)
     need = cells * 2 * 4  # two float32 channels in memory
     shape = "x".join(str(a.count) for a in axes)
@@ -615,19 +615,64 @@ def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conse
     if mem is not None and need > mem // 2:
         raise TableFileError(f"'{path}': the table ({shape}, {need / 2**30:.1f} GiB) needs more than half "
                              f"of this machine's {mem / 2**30:.1f} GiB of memory")
-    tf = read_table(path)
-    want = PIXEL_TYPES.get(str(tf.meta.get("pixel_type")))
-    for name, img in tf.channels.items():
-        if img.dtype not in (np.float32, np.float16):
-            raise CorruptFileError(f"'{path}': channel {name} holds {img.dtype} pixels; tables hold float32 or float16")
-        if want is not None and img.dtype != want:
-            raise CorruptFileError(f"'{path}': channel {name} holds {img.dtype} pixels, but the header says "
-                                   f"{tf.meta['pixel_type']}")
-        if not np.isfinite(img).all():
-            bad = int(np.size(img) - np.count_nonzero(np.isfinite(img)))
-            raise CorruptFileError(f"'{path}': channel {name} holds {bad} non-finite values (NaN or infinity)")
-    table = _assemble(tf.meta, tf.axes, tf.channels, tf.path)
+    for name in CHANNELS:
+        kind = head.types[name]
+        if kind not in PIXEL_TYPES:
+            raise CorruptFileError(f"'{path}': channel {name} holds {kind} pixels; tables hold float32 or float16")
+        if kind != doc["pixel_type"]:
+            raise CorruptFileError(f"'{path}': channel {name} holds {kind} pixels, but the header says "
+                                   f"{doc['pixel_type']}")
+    data, full_axes = _read_cells(path, head, axes)
+    table = Table(doc, full_axes, data, Path(path))
     return table.energy_conserving() if conserve_energy else table
+
+
+def _read_cells(path: str | os.PathLike[str], head: Any, axes: list[Axis]) -> tuple[NDArray, list[Axis]]:
+    """The table's cells, unfolded, in canonical order ``[..., 2]``, read a block of rows at a
+    time straight into place: the peak memory is the table itself plus one block (FORMAT.md
+    R48), not the several copies that reading whole channel images and then stacking,
+    transposing and unfolding them would take."""
+    from fibertab.io.exrio import read_rows
+
+    n = {a.name: a.count for a in axes}
+    fold = {a.name: a.folded for a in axes}
+    five = HEIGHT_AXIS in n
+    full = [a.count * (2 if a.folded else 1) for a in axes]
+    data = np.empty(full + [2], dtype=np.float32)
+    ot = n["theta_l"] if fold["theta_l"] else 0  # where the stored (positive) half starts
+    op = n["phi_l"] if fold["phi_l"] else 0
+    ntl, ntv, npl, npe = n["theta_l"], n["theta_v"], n["phi_l"], n["phi_e"]
+    bad = {c: 0 for c in CHANNELS}
+    for y0, block in read_rows(path, head, round_to=ntv):
+        g0 = y0 // ntv  # row group g = i_H * n_theta_l + i_theta_l, each n_theta_v rows
+        groups = block["diffuse"].shape[0] // ntv
+        for ch, name in enumerate(CHANNELS):
+            img = block[name]
+            bad[name] += int(img.size - np.count_nonzero(np.isfinite(img)))
+            tiles = img.reshape(groups, ntv, npl, npe)
+            g = 0
+            while g < groups:
+                iH, it = divmod(g0 + g, ntl)
+                k = min(groups - g, ntl - it)  # the groups left at this height
+                part = tiles[g:g + k].transpose(0, 2, 1, 3)  # (theta_l, phi_l, theta_v, phi_e)
+                if five:
+                    data[ot + it:ot + it + k, op:, :, :, iH, ch] = part
+                else:
+                    data[ot + it:ot + it + k, op:, :, :, ch] = part
+                g += k
+    for name in CHANNELS:
+        if bad[name]:
+            raise CorruptFileError(f"'{path}': channel {name} holds {bad[name]} non-finite values (NaN or infinity)")
+    # unfold in place (FORMAT.md §8), a theta_l slice at a time, so no temporary holds half a table:
+    # phi_l first (with phi_e mirrored), then theta_l (with theta_v mirrored), as unfold() does
+    if fold["phi_l"]:
+        for i in range(ot, data.shape[0]):
+            data[i, :op] = data[i, op:, :, ::-1][::-1]
+    if fold["theta_l"]:
+        for i in range(ot):
+            data[ot - 1 - i] = data[ot + i][:, ::-1]
+    full_axes = [_mirror(a) if a.folded else a for a in axes]
+    return data, full_axes
 
 
 __all__ = ["Table", "load", "from_tabulated", "multilinear", "locate", "storage_to_canonical", "unfold",

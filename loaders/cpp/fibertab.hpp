@@ -37,20 +37,23 @@
 #include <algorithm>
 #include <array>
 #include <cerrno>
+#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
 #include <memory>
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <system_error>
 #include <utility>
 #include <vector>
 
 namespace fibertab {
 
-using json = nlohmann::json;
+using json = nlohmann::ordered_json;  // objects keep the document's key order, as Python's
 
 // --- constants of FORMAT.md -------------------------------------------------------------------
 
@@ -98,9 +101,316 @@ inline void need(bool ok, const std::string& where, const std::string& what) {
     if (!ok) corrupt(where, what);
 }
 
-inline std::string shown(const json& v) {  // a JSON value in a message
-    std::string s = v.dump(-1, ' ', false, json::error_handler_t::replace);
-    return s.substr(0, 80);
+// Python's json.dumps(v, ensure_ascii=False, separators=(", ", ": ")) of a double: repr's
+// shortest digits, fixed notation for decimal exponents -4 ≤ e < 16, else d.ddde±XX.
+inline std::string python_float(double v) {
+    std::string s = json(v).dump();  // nlohmann: the shortest digits that read back as v
+    std::string sign;
+    if (!s.empty() && s[0] == '-') { sign = "-"; s.erase(0, 1); }
+    std::string mant = s, digits;
+    int exp10 = 0;
+    if (std::size_t e = s.find_first_of("eE"); e != std::string::npos) {
+        mant = s.substr(0, e);
+        exp10 = std::atoi(s.c_str() + e + 1);
+    }
+    std::size_t dot = mant.find('.');
+    std::string ip = dot == std::string::npos ? mant : mant.substr(0, dot);
+    std::string fp = dot == std::string::npos ? "" : mant.substr(dot + 1);
+    digits = ip + fp;
+    int point = int(ip.size()) + exp10;  // value = 0.digits × 10^point
+    std::size_t lead = digits.find_first_not_of('0');
+    if (lead == std::string::npos) return sign + "0.0";
+    digits.erase(0, lead);
+    point -= int(lead);
+    while (digits.size() > 1 && digits.back() == '0') digits.pop_back();
+    const int e = point - 1;  // the decimal exponent of the first digit
+    if (e >= -4 && e < 16) {
+        if (point <= 0) return sign + "0." + std::string(std::size_t(-point), '0') + digits;
+        if (std::size_t(point) >= digits.size()) return sign + digits + std::string(point - digits.size(), '0') + ".0";
+        return sign + digits.substr(0, point) + "." + digits.substr(point);
+    }
+    char ebuf[16];
+    std::snprintf(ebuf, sizeof ebuf, "e%c%02d", e < 0 ? '-' : '+', e < 0 ? -e : e);
+    return sign + digits.substr(0, 1) + (digits.size() > 1 ? "." + digits.substr(1) : "") + ebuf;
+}
+
+inline void python_dump(const json& v, std::string& out) {
+    if (v.is_object()) {
+        out += '{';
+        bool first = true;
+        for (auto it = v.begin(); it != v.end(); ++it) {
+            out += first ? "" : ", ";
+            first = false;
+            out += json(it.key()).dump(-1, ' ', false, json::error_handler_t::replace) + ": ";
+            python_dump(it.value(), out);
+        }
+        out += '}';
+    } else if (v.is_array()) {
+        out += '[';
+        for (std::size_t i = 0; i < v.size(); ++i) {
+            out += i ? ", " : "";
+            python_dump(v[i], out);
+        }
+        out += ']';
+    } else if (v.is_number_float()) {
+        out += python_float(v.get<double>());
+    } else {
+        out += v.dump(-1, ' ', false, json::error_handler_t::replace);
+    }
+}
+
+// A JSON value in a message, as the Python loader shows it: json.dumps with ", " and ": ",
+// non-ASCII as is, keys in document order, cut to its first 80 characters (code points).
+inline std::string shown(const json& v) {
+    std::string s;
+    python_dump(v, s);
+    std::size_t chars = 0, i = 0;
+    for (; i < s.size(); ++i)
+        if ((static_cast<unsigned char>(s[i]) & 0xC0) != 0x80 && chars++ == 80) break;
+    return s.substr(0, i);
+}
+
+// --- the JSON acceptance rule of FORMAT.md §5 (R13), byte for byte as the Python loader --------
+
+inline constexpr const char* MAX_JSON_INTEGER = "9007199254740991";  // 2^53 − 1
+
+inline std::string at_byte(std::size_t at, const std::string& what) { return "byte " + std::to_string(at) + ": " + what; }
+
+inline std::string unexpected(const std::string& raw, std::size_t at) {
+    if (at >= raw.size()) return at_byte(at, "the document ends early");
+    const unsigned char c = static_cast<unsigned char>(raw[at]);
+    if (c == 0) return at_byte(at, "a NUL byte");
+    if (at == 0 && raw.compare(0, 3, "\xEF\xBB\xBF") == 0) return at_byte(0, "a byte-order mark (U+FEFF)");
+    char buf[40];
+    if (c >= 0x21 && c <= 0x7E) std::snprintf(buf, sizeof buf, "unexpected character '%c'", c);
+    else std::snprintf(buf, sizeof buf, "unexpected byte 0x%02x", c);
+    return at_byte(at, buf);
+}
+
+inline std::size_t skip_ws(const std::string& raw, std::size_t pos) {
+    while (pos < raw.size() && (raw[pos] == ' ' || raw[pos] == '\t' || raw[pos] == '\n' || raw[pos] == '\r')) ++pos;
+    return pos;
+}
+
+inline int hex4(const std::string& raw, std::size_t at) {  // the value of 4 hex digits, or -1
+    if (at + 4 > raw.size()) return -1;
+    int v = 0;
+    for (std::size_t k = at; k < at + 4; ++k) {
+        const char c = raw[k];
+        const int d = c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+        if (d < 0) return -1;
+        v = v * 16 + d;
+    }
+    return v;
+}
+
+inline void append_utf8(std::string& out, unsigned cp) {
+    if (cp < 0x80) out += char(cp);
+    else if (cp < 0x800) { out += char(0xC0 | (cp >> 6)); out += char(0x80 | (cp & 0x3F)); }
+    else if (cp < 0x10000) { out += char(0xE0 | (cp >> 12)); out += char(0x80 | ((cp >> 6) & 0x3F)); out += char(0x80 | (cp & 0x3F)); }
+    else { out += char(0xF0 | (cp >> 18)); out += char(0x80 | ((cp >> 12) & 0x3F)); out += char(0x80 | ((cp >> 6) & 0x3F)); out += char(0x80 | (cp & 0x3F)); }
+}
+
+// The string at raw[pos] == '"': its end (past the closing quote) and decoded value, or a fault.
+inline std::optional<std::string> scan_string(const std::string& raw, std::size_t& pos, std::string& value) {
+    const std::size_t n = raw.size();
+    std::size_t i = pos + 1;
+    constexpr std::size_t none = std::string::npos;
+    std::size_t high = none;  // a high surrogate escape waiting for its low half
+    unsigned high_cp = 0;
+    value.clear();
+    // pass 1, as Python's regex: the string's syntax up to its closing quote
+    while (true) {
+        if (i >= n) return at_byte(n, "the document ends early");
+        const unsigned char c = static_cast<unsigned char>(raw[i]);
+        if (c == '"') break;
+        if (c == 0) return at_byte(i, "a NUL byte");
+        if (c < 0x20) {
+            char buf[40];
+            std::snprintf(buf, sizeof buf, "control character 0x%02x in a string", c);
+            return at_byte(i, buf);
+        }
+        if (c == '\\') {
+            const char e = i + 1 < n ? raw[i + 1] : '\0';
+            if (e == 'u') {
+                if (hex4(raw, i + 2) < 0) return at_byte(i, "invalid escape in a string");
+                i += 6;
+            } else if (i + 1 < n && std::strchr("\"\\/bfnrt", e) && e != '\0') {
+                i += 2;
+            } else {
+                return at_byte(i, "invalid escape in a string");
+            }
+            continue;
+        }
+        ++i;
+    }
+    const std::size_t end = i + 1;
+    // pass 2: surrogate pairs, and the decoded value (keys are compared decoded)
+    for (i = pos + 1; i < end - 1;) {
+        if (raw[i] != '\\') {
+            if (high != none) return at_byte(high, "a lone surrogate escape");
+            value += raw[i++];
+            continue;
+        }
+        const char e = raw[i + 1];
+        if (e != 'u') {
+            if (high != none) return at_byte(high, "a lone surrogate escape");
+            const char* from = "\"\\/bfnrt";
+            const char* to = "\"\\/\b\f\n\r\t";
+            value += to[std::strchr(from, e) - from];
+            i += 2;
+            continue;
+        }
+        const unsigned cp = unsigned(hex4(raw, i + 2));
+        if (high != none) {
+            if (cp < 0xDC00 || cp > 0xDFFF || i != high + 6) return at_byte(high, "a lone surrogate escape");
+            append_utf8(value, 0x10000 + ((high_cp - 0xD800) << 10) + (cp - 0xDC00));
+            high = none;
+        } else if (cp >= 0xD800 && cp <= 0xDBFF) {
+            high = i;
+            high_cp = cp;
+        } else if (cp >= 0xDC00 && cp <= 0xDFFF) {
+            return at_byte(i, "a lone surrogate escape");
+        } else {
+            append_utf8(value, cp);
+        }
+        i += 6;
+    }
+    if (high != none) return at_byte(high, "a lone surrogate escape");
+    pos = end;
+    return std::nullopt;
+}
+
+// Whether a number out of float64's range is too large (true) or only too small (false: read as 0).
+inline bool overflows(const std::string& text) {
+    const std::size_t npos = std::string::npos, e = text.find_first_of("eE"), i = text[0] == '-' ? 1 : 0;
+    const std::string mant = text.substr(i, e == npos ? npos : e - i);
+    long long exp = 0;
+    if (e != npos) {
+        std::size_t k = e + 1;
+        const bool neg = text[k] == '-';
+        if (text[k] == '+' || text[k] == '-') ++k;
+        for (; k < text.size(); ++k) exp = std::min<long long>(exp * 10 + (text[k] - '0'), 1LL << 40);
+        if (neg) exp = -exp;
+    }
+    const std::size_t dot = mant.find('.');
+    const std::string ip = mant.substr(0, dot), fp = dot == npos ? "" : mant.substr(dot + 1);
+    const std::size_t nz = ip.find_first_not_of('0');
+    if (nz != npos) return (long long)(ip.size() - nz) - 1 + exp > 0;
+    const std::size_t fz = fp.find_first_not_of('0');
+    return fz != npos && -(long long)fz - 1 + exp > 0;
+}
+
+// The number at raw[pos] ('-' or a digit): its end, or a fault.
+inline std::optional<std::string> scan_number(const std::string& raw, std::size_t& pos) {
+    const std::size_t n = raw.size(), start = pos;
+    std::size_t i = pos;
+    auto digit = [&](std::size_t k) { return k < n && raw[k] >= '0' && raw[k] <= '9'; };
+    if (raw[i] == '-') ++i;
+    if (!digit(i)) return at_byte(start, "invalid number");
+    if (raw[i] == '0') ++i;
+    else while (digit(i)) ++i;
+    bool integer = true;
+    if (i < n && raw[i] == '.' && digit(i + 1)) {
+        integer = false;
+        i += 1;
+        while (digit(i)) ++i;
+    }
+    if (i < n && (raw[i] == 'e' || raw[i] == 'E')) {
+        std::size_t k = i + 1;
+        if (k < n && (raw[k] == '+' || raw[k] == '-')) ++k;
+        if (digit(k)) {
+            integer = false;
+            while (digit(k)) ++k;
+            i = k;
+        }
+    }
+    const std::string text = raw.substr(start, i - start);
+    if (integer) {
+        const std::string mag = text[0] == '-' ? text.substr(1) : text;
+        const std::string top = MAX_JSON_INTEGER;
+        if (mag.size() > top.size() || (mag.size() == top.size() && mag > top))
+            return at_byte(start, "integer " + text.substr(0, 40) + " beyond ±" + top);
+    } else {
+        double v = 0.0;
+        const auto res = std::from_chars(text.data(), text.data() + text.size(), v);
+        if (res.ec == std::errc::result_out_of_range) {  // overflow, or an underflow that Python reads as 0
+            if (overflows(text)) return at_byte(start, "number " + text.substr(0, 40) + " beyond float64");
+        } else if (!std::isfinite(v)) {
+            return at_byte(start, "number " + text.substr(0, 40) + " beyond float64");
+        }
+    }
+    pos = i;
+    return std::nullopt;
+}
+
+// The first way the bytes break FORMAT.md §5's JSON rule, or nothing (then nlohmann reads them
+// exactly as Python's json module does).
+inline std::optional<std::string> json_fault(const std::string& raw) {
+    const std::size_t n = raw.size();
+    std::vector<std::optional<std::vector<std::string>>> stack;  // per open container: its keys, or none (array)
+    std::size_t pos = skip_ws(raw, 0);
+    bool want_key = false;
+    std::string value;
+    while (true) {
+        if (want_key) {
+            if (pos >= n || raw[pos] != '"') return unexpected(raw, pos);
+            const std::size_t key_at = pos;
+            if (auto fault = scan_string(raw, pos, value)) return fault;
+            auto& keys = *stack.back();
+            if (std::find(keys.begin(), keys.end(), value) != keys.end())
+                return at_byte(key_at, "duplicate key " + shown(json(value)));
+            keys.push_back(value);
+            pos = skip_ws(raw, pos);
+            if (pos >= n || raw[pos] != ':') return unexpected(raw, pos);
+            pos = skip_ws(raw, pos + 1);
+            want_key = false;
+        }
+        const int c = pos < n ? static_cast<unsigned char>(raw[pos]) : -1;
+        if (c == '{' || c == '[') {
+            if (c == '{') stack.emplace_back(std::vector<std::string>{});
+            else stack.emplace_back(std::nullopt);
+            pos = skip_ws(raw, pos + 1);
+            const char close = c == '{' ? '}' : ']';
+            if (pos < n && raw[pos] == close) {
+                stack.pop_back();
+                ++pos;
+            } else {
+                want_key = c == '{';
+                continue;
+            }
+        } else if (c == '"') {
+            if (auto fault = scan_string(raw, pos, value)) return fault;
+        } else if (c == '-' || (c >= '0' && c <= '9')) {
+            if (auto fault = scan_number(raw, pos)) return fault;
+        } else if (raw.compare(pos, 4, "true") == 0 || raw.compare(pos, 4, "null") == 0) {
+            pos += 4;
+        } else if (raw.compare(pos, 5, "false") == 0) {
+            pos += 5;
+        } else {
+            return unexpected(raw, pos);
+        }
+        // after a value: a separator, the end of containers, or the end of the document
+        while (true) {
+            pos = skip_ws(raw, pos);
+            if (stack.empty()) {
+                if (pos == n) return std::nullopt;
+                return at_byte(pos, raw[pos] == '\0' ? "a NUL byte" : "data after the document");
+            }
+            const int d = pos < n ? static_cast<unsigned char>(raw[pos]) : -1;
+            if (d == ',') {
+                pos = skip_ws(raw, pos + 1);
+                want_key = stack.back().has_value();
+                break;
+            }
+            if (d == (stack.back().has_value() ? '}' : ']')) {
+                stack.pop_back();
+                ++pos;
+                continue;
+            }
+            return unexpected(raw, pos);
+        }
+    }
 }
 
 inline std::string joined(const std::vector<std::string>& names, const char* sep = ", ") {
@@ -211,6 +521,10 @@ inline Axis check_axis(const json& obj, const std::string& where) {
     for (const json& v : s) a.samples.push_back(v.get<double>());
     for (std::size_t i = 1; i < a.samples.size(); ++i)
         need(a.samples[i] > a.samples[i - 1], where, "axis " + a.name + ": samples must increase");
+    const bool height = a.name == "H";  // R54: angles in [−π/2, π/2], H in [0, √3], bounds included
+    const double lo = height ? 0.0 : -0.5 * M_PI, hi = height ? SQRT3 : 0.5 * M_PI;
+    need(a.samples.front() >= lo && a.samples.back() <= hi, where,
+         "axis " + a.name + ": samples must lie in " + (height ? "[0, √3]" : "[-π/2, π/2]"));
     return a;
 }
 
@@ -337,6 +651,136 @@ inline const char* type_name(Imf::PixelType t) {
     }
 }
 
+
+// --- where the pixels lie, from the file's own bytes (FORMAT.md §3; R49, R53) -------------------
+
+inline constexpr int LOSSLESS_LINES[5] = {1, 1, 1, 16, 32};  // none, rle, zips, zip, piz: scanlines per chunk
+inline const char* const COMPRESSION_NAMES[10] = {"none", "rle", "zips", "zip", "piz", "pxr24", "b44", "b44a",
+                                                   "dwaa", "dwab"};
+
+struct RawLayout {
+    int compression = 0;
+    std::int64_t y_min = 0, y_max = 0;
+    std::uint64_t header_end = 0;  // the offset table starts here
+    std::uint64_t size = 0;        // of the file
+    std::uint64_t chunks() const {
+        const std::int64_t lines = LOSSLESS_LINES[compression];
+        return std::uint64_t((y_max - y_min + lines) / lines);
+    }
+};
+
+inline std::int64_t le(const unsigned char* p, int bytes) {
+    std::uint64_t v = 0;
+    for (int k = bytes; k-- > 0;) v = (v << 8) | p[k];
+    return bytes == 4 ? std::int64_t(std::int32_t(std::uint32_t(v))) : std::int64_t(v);
+}
+
+// A chlist attribute's structure: name NUL, int32 type, 4 bytes, int32 x and y sampling; NUL ends it.
+inline bool chlist_ok(const std::string& raw) {
+    std::size_t pos = 0;
+    while (pos < raw.size() && raw[pos] != '\0') {
+        const std::size_t end = raw.find('\0', pos);
+        if (end == std::string::npos || end + 17 > raw.size()) return false;
+        pos = end + 17;
+    }
+    return true;
+}
+
+// The compression, data window rows and end of the header of a single-part scanline EXR, from
+// its bytes; nothing for any other file, or one too damaged to say (OpenEXR then names the fault).
+inline std::optional<RawLayout> raw_layout(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    unsigned char head[8];
+    if (!in.read(reinterpret_cast<char*>(head), 8)) return std::nullopt;
+    if (std::uint64_t(le(head + 4, 4)) & (0x200 | 0x800 | 0x1000)) return std::nullopt;
+    auto cstring = [&](std::string& out) {
+        out.clear();
+        for (int k = 0; k <= 256; ++k) {
+            const int c = in.get();
+            if (c == EOF) return false;
+            if (c == 0) return true;
+            out += char(c);
+        }
+        return false;
+    };
+    std::optional<int> compression;
+    std::optional<std::array<std::int64_t, 4>> window;
+    bool channels = false;
+    std::string name, kind;
+    while (true) {
+        if (!cstring(name)) return std::nullopt;
+        if (name.empty()) break;
+        unsigned char sz[4];
+        if (!cstring(kind) || !in.read(reinterpret_cast<char*>(sz), 4)) return std::nullopt;
+        const std::int64_t size = le(sz, 4);
+        if (size < 0) return std::nullopt;
+        if (name == "compression" && kind == "compression" && size == 1) {
+            const int c = in.get();
+            if (c == EOF) return std::nullopt;
+            compression = c;
+        } else if (name == "dataWindow" && kind == "box2i" && size == 16) {
+            unsigned char b[16];
+            if (!in.read(reinterpret_cast<char*>(b), 16)) return std::nullopt;
+            window = std::array<std::int64_t, 4>{le(b, 4), le(b + 4, 4), le(b + 8, 4), le(b + 12, 4)};
+        } else if (name == "channels" && kind == "chlist") {
+            std::string raw(std::size_t(size), '\0');
+            if (!in.read(raw.data(), size) || !chlist_ok(raw)) return std::nullopt;
+            channels = true;
+        } else {
+            in.seekg(size, std::ios::cur);
+        }
+        if (!in) return std::nullopt;
+    }
+    const std::streamoff end = in.tellg();
+    struct stat st {};
+    if (end < 0 || ::stat(path.c_str(), &st) != 0) return std::nullopt;
+    if (!compression || !window || !channels || std::uint64_t(end) > std::uint64_t(st.st_size) ||
+        (*window)[3] < (*window)[1])
+        return std::nullopt;
+    RawLayout lay;
+    lay.compression = *compression;
+    lay.y_min = (*window)[1];
+    lay.y_max = (*window)[3];
+    lay.header_end = std::uint64_t(end);
+    lay.size = std::uint64_t(st.st_size);
+    return lay;
+}
+
+// Why the file cannot hold the pixels its header declares, from its offset table: a chunk
+// missing (offset 0, as an interrupted write leaves it) or beyond the end of the file.
+inline std::optional<std::string> chunk_fault(const std::string& path, const RawLayout& lay) {
+    const std::uint64_t n = lay.chunks(), start = lay.header_end, size = lay.size;
+    const std::string sz = std::to_string(size);
+    auto lost = [&](std::uint64_t k) {
+        return "chunk " + std::to_string(k) + " of " + std::to_string(n) +
+               " is missing or lies beyond the end of the file (" + sz + " bytes)";
+    };
+    if (start + 8 * n > size)
+        return "the file ends at byte " + sz + ", inside its offset table of " + std::to_string(n) + " chunks";
+    std::ifstream in(path, std::ios::binary);
+    in.seekg(std::streamoff(start));
+    std::vector<unsigned char> block;
+    std::uint64_t last = 0, last_k = 0;
+    bool any = false;
+    for (std::uint64_t done = 0; done < n;) {
+        const std::uint64_t k = std::min<std::uint64_t>(n - done, 1 << 17);
+        block.resize(8 * k);
+        if (!in.read(reinterpret_cast<char*>(block.data()), std::streamsize(8 * k))) return lost(done);
+        for (std::uint64_t i = 0; i < k; ++i) {
+            const std::uint64_t o = std::uint64_t(le(block.data() + 8 * i, 8));
+            if (o < start + 8 * n || o > size - 8) return lost(done + i);
+            if (!any || o > last) { last = o; last_k = done + i; any = true; }
+        }
+        done += k;
+    }
+    unsigned char leader[8];
+    in.seekg(std::streamoff(last));
+    if (!in.read(reinterpret_cast<char*>(leader), 8)) return lost(last_k);
+    const std::int64_t packed = le(leader + 4, 4);
+    if (packed < 0 || last + 8 + std::uint64_t(packed) > size) return lost(last_k);
+    return std::nullopt;
+}
+
 }  // namespace detail
 
 class Table {
@@ -347,6 +791,13 @@ public:
         using namespace detail;
         const std::string q = quoted(path);
         sniff(path);
+        const std::optional<RawLayout> raw = raw_layout(path);
+        if (raw && raw->compression > 4)
+            throw Error("CorruptFileError",
+                        q + ": its pixels are " +
+                            (raw->compression < 10 ? std::string(COMPRESSION_NAMES[raw->compression])
+                                                   : "code " + std::to_string(raw->compression)) +
+                            "-compressed; a table uses a lossless compression (none, rle, zips, zip or piz)");
         std::unique_ptr<Imf::MultiPartInputFile> file;
         int parts = 0;
         try {
@@ -379,9 +830,10 @@ public:
              "the 'fibertab' document is larger than " + std::to_string(MAX_JSON_BYTES) + " bytes");
         need(depth(text) <= MAX_JSON_DEPTH, q,
              "the 'fibertab' document nests deeper than " + std::to_string(MAX_JSON_DEPTH) + " levels");
+        if (const auto fault = json_fault(text)) corrupt(q, "the 'fibertab' document is not valid JSON (" + *fault + ")");
         json doc;
         try {
-            doc = json::parse(text);
+            doc = json::parse(text);  // cannot fail: json_fault accepts only what both loaders read alike
         } catch (const json::exception& e) {
             corrupt(q, std::string("the 'fibertab' document is not valid JSON (") + e.what() + ")");
         }
@@ -405,6 +857,11 @@ public:
                                std::to_string(it.channel().xSampling) + " x " + std::to_string(it.channel().ySampling) +
                                "); a table stores every pixel");
 
+        // every chunk of pixels in the file (R49), from the offset table, before any allocation
+        if (!raw) throw Error("CorruptFileError", q + " is a damaged OpenEXR file: its header cannot be parsed");
+        if (const auto fault = chunk_fault(path, *raw))
+            corrupt(q, "its pixels cannot be read (truncated or damaged): " + *fault);
+
         // the loader's limits (R47, R48), before any pixel is read
         std::uint64_t cells = 1;
         std::vector<std::string> counts;
@@ -423,22 +880,10 @@ public:
                                               " GiB) needs more than half of this machine's " + gib(double(*mem)) +
                                               " GiB of memory");
 
-        // the pixels (R49–R52), read as float (half converts exactly)
-        const std::size_t pixels = std::size_t(width) * std::size_t(height);
-        std::vector<float> diffuse(pixels), specular(pixels);
-        try {
-            Imf::InputPart part(*file, 0);
-            Imf::FrameBuffer fb;
-            fb.insert("diffuse", Imf::Slice::Make(Imf::FLOAT, diffuse.data(), dw));
-            fb.insert("specular", Imf::Slice::Make(Imf::FLOAT, specular.data(), dw));
-            part.setFrameBuffer(fb);
-            part.readPixels(dw.min.y, dw.max.y);
-        } catch (const std::exception& e) {
-            corrupt(q, std::string("its pixels cannot be read (truncated or damaged): ") + e.what());
-        }
+        // the pixels' types (R50, R51), then the pixels (R49, R52), read as float (half converts
+        // exactly) a block of rows at a time, each cell put straight where it belongs unfolded (§8)
         const std::string pixel_type = doc["pixel_type"].get<std::string>();
-        for (const auto& [name, data] : {std::pair<const char*, const std::vector<float>*>{"diffuse", &diffuse},
-                                          {"specular", &specular}}) {
+        for (const char* name : {"diffuse", "specular"}) {
             Imf::PixelType t = header.channels().findChannel(name)->type;
             if (t != Imf::HALF && t != Imf::FLOAT)
                 corrupt(q, std::string("channel ") + name + " holds " + type_name(t) +
@@ -446,13 +891,10 @@ public:
             if (type_name(t) != pixel_type)
                 corrupt(q, std::string("channel ") + name + " holds " + type_name(t) +
                                " pixels, but the header says " + pixel_type);
-            std::size_t bad = 0;
-            for (float v : *data) bad += !std::isfinite(v);
-            if (bad)
-                corrupt(q, std::string("channel ") + name + " holds " + std::to_string(bad) +
-                               " non-finite values (NaN or infinity)");
         }
-        return Table(std::move(doc), std::move(axes), diffuse, specular, path);
+        Table table(std::move(doc), axes, path);
+        table.read_cells(*file, dw, axes, q);
+        return table;
     }
 
     const json& meta() const { return meta_; }
@@ -518,10 +960,20 @@ public:
     }
 
 private:
-    Table(json meta, std::vector<Axis> stored, const std::vector<float>& diffuse, const std::vector<float>& specular,
-          std::string path)
-        : meta_(std::move(meta)), path_(std::move(path)) {
-        unfold(stored, diffuse, specular);
+    Table(json meta, const std::vector<Axis>& stored, std::string path) : meta_(std::move(meta)), path_(std::move(path)) {
+        for (const Axis& a : stored) {  // the unfolded axes (§8): [−s_{k−1}, …, −s_0, s_0, …, s_{k−1}]
+            Axis u = a;
+            if (u.folded) {
+                u.samples.clear();
+                for (std::size_t i = a.count(); i-- > 0;) u.samples.push_back(-a.samples[i]);
+                u.samples.insert(u.samples.end(), a.samples.begin(), a.samples.end());
+                u.folded = false;
+            }
+            axes_.push_back(std::move(u));
+        }
+        const std::size_t k = axes_.size();
+        strides_.assign(k, 1);
+        for (std::size_t a = k - 1; a-- > 0;) strides_[a] = strides_[a + 1] * axes_[a + 1].count();
     }
 
     static std::string number(double v) {  // the shortest form that reads back as v
@@ -533,54 +985,87 @@ private:
         return buf;
     }
 
-    // The stored image (rows × columns, FORMAT.md §7) as unfolded canonical cells (§8).
-    void unfold(const std::vector<Axis>& stored, const std::vector<float>& diffuse, const std::vector<float>& specular) {
+    // Read the stored image (rows × columns, FORMAT.md §7) into the unfolded canonical cells (§8):
+    // at most BLOCK_BYTES of rows per channel at a time, so the peak memory is the table's cells
+    // plus one block (R48), never a second copy of the table.
+    static constexpr std::size_t BLOCK_BYTES = std::size_t(32) << 20;
+
+    void read_cells(Imf::MultiPartInputFile& file, const Imath::Box2i& dw, const std::vector<Axis>& stored,
+                    const std::string& q) {
         const std::size_t k = stored.size();
-        std::vector<std::size_t> n(k), full(k);
+        std::size_t n[5] = {1, 1, 1, 1, 1}, full[5] = {1, 1, 1, 1, 1}, off[5] = {0, 0, 0, 0, 0};
+        std::size_t cells = 1;
         for (std::size_t a = 0; a < k; ++a) {
             n[a] = stored[a].count();
-            Axis u = stored[a];
-            if (u.folded) {
-                u.samples.clear();
-                for (std::size_t i = n[a]; i-- > 0;) u.samples.push_back(-stored[a].samples[i]);
-                u.samples.insert(u.samples.end(), stored[a].samples.begin(), stored[a].samples.end());
-                u.folded = false;
-            }
-            full[a] = u.count();
-            axes_.push_back(std::move(u));
+            full[a] = axes_[a].count();
+            off[a] = stored[a].folded ? n[a] : 0;  // the stored (positive) half of a folded axis
+            cells *= full[a];
         }
-        // canonical positions: 0 theta_l, 1 phi_l, 2 theta_v, 3 phi_e, 4 H
-        std::size_t cells = 1;
-        for (std::size_t a = 0; a < k; ++a) cells *= full[a];
         data_.assign(2 * cells, 0.0f);
-        std::vector<std::size_t> u(k, 0);
-        for (std::size_t c = 0; c < cells; ++c) {
-            std::size_t i[5] = {0, 0, 0, 0, 0};
-            for (std::size_t a = 0; a < k; ++a) i[a] = u[a];
-            // a folded axis: the mirrored half (unfolded index < n) is the stored value at the
-            // mirrored index, with its partner (phi_l: phi_e, theta_l: theta_v) mirrored too
-            for (std::size_t a : {1, 0}) {  // phi_l with phi_e, theta_l with theta_v
-                if (!stored[a].folded) continue;
-                if (u[a] < n[a]) {
-                    i[a] = n[a] - 1 - u[a];
-                    i[a + 2] = n[a + 2] - 1 - i[a + 2];
-                } else {
-                    i[a] = u[a] - n[a];
+        const std::size_t width = std::size_t(dw.max.x - dw.min.x + 1), height = std::size_t(dw.max.y - dw.min.y + 1);
+        const std::size_t step = std::max<std::size_t>(1, BLOCK_BYTES / (4 * width));
+        std::vector<float> diffuse, specular;
+        std::size_t bad[2] = {0, 0};
+        for (std::size_t y0 = 0; y0 < height; y0 += step) {
+            const std::size_t rows = std::min(step, height - y0);
+            diffuse.resize(rows * width);
+            specular.resize(rows * width);
+            const Imath::Box2i box(Imath::V2i(dw.min.x, dw.min.y + int(y0)), Imath::V2i(dw.max.x, dw.min.y + int(y0 + rows) - 1));
+            try {
+                Imf::InputPart part(file, 0);
+                Imf::FrameBuffer fb;
+                fb.insert("diffuse", Imf::Slice::Make(Imf::FLOAT, diffuse.data(), box));
+                fb.insert("specular", Imf::Slice::Make(Imf::FLOAT, specular.data(), box));
+                part.setFrameBuffer(fb);
+                part.readPixels(box.min.y, box.max.y);
+            } catch (const std::exception& e) {
+                detail::corrupt(q, std::string("its pixels cannot be read (truncated or damaged): ") + e.what());
+            }
+            for (std::size_t r = 0; r < rows; ++r) {
+                const std::size_t y = y0 + r;  // y = (i_H n_theta_l + i_theta_l) n_theta_v + i_theta_v
+                const std::size_t iv = y % n[2], g = y / n[2], it = g % n[0], iH = g / n[0];
+                for (std::size_t x = 0; x < width; ++x) {
+                    const std::size_t ip = x / n[3], ie = x % n[3];
+                    std::size_t cell = (off[0] + it) * strides_[0] + (off[1] + ip) * strides_[1] + iv * strides_[2] +
+                                       ie * strides_[3];
+                    if (k == 5) cell += iH * strides_[4];
+                    const float d = diffuse[r * width + x], s = specular[r * width + x];
+                    bad[0] += !std::isfinite(d);
+                    bad[1] += !std::isfinite(s);
+                    data_[2 * cell] = d;
+                    data_[2 * cell + 1] = s;
                 }
             }
-            const std::size_t iH = k == 5 ? i[4] : 0;
-            const std::size_t y = (iH * n[0] + i[0]) * n[2] + i[2];
-            const std::size_t x = i[1] * n[3] + i[3];
-            const std::size_t pixel = y * (n[1] * n[3]) + x;
-            data_[2 * c] = diffuse[pixel];
-            data_[2 * c + 1] = specular[pixel];
-            for (std::size_t a = k; a-- > 0;) {  // next multi-index, last axis fastest
-                if (++u[a] < full[a]) break;
-                u[a] = 0;
-            }
         }
-        strides_.assign(k, 1);
-        for (std::size_t a = k - 1; a-- > 0;) strides_[a] = strides_[a + 1] * full[a + 1];
+        const char* names[2] = {"diffuse", "specular"};
+        for (int c = 0; c < 2; ++c)
+            if (bad[c])
+                detail::corrupt(q, std::string("channel ") + names[c] + " holds " + std::to_string(bad[c]) +
+                                       " non-finite values (NaN or infinity)");
+        if (!stored[0].folded && !stored[1].folded) return;
+        // the mirrored halves: the value at (−a, −b) of a folded axis and its partner (phi_l with
+        // phi_e, theta_l with theta_v) is the stored value at (a, b)
+        std::size_t u[5] = {0, 0, 0, 0, 0};
+        for (std::size_t c = 0; c < cells; ++c) {
+            std::size_t rest = c;
+            for (std::size_t a = k; a-- > 0;) {
+                u[a] = rest % full[a];
+                rest /= full[a];
+            }
+            std::size_t src[5] = {u[0], u[1], u[2], u[3], u[4]};
+            bool mirrored = false;
+            for (std::size_t a : {1, 0}) {
+                if (!stored[a].folded || u[a] >= n[a]) continue;
+                src[a] = 2 * n[a] - 1 - u[a];
+                src[a + 2] = full[a + 2] - 1 - src[a + 2];
+                mirrored = true;
+            }
+            if (!mirrored) continue;
+            std::size_t from = 0;
+            for (std::size_t a = 0; a < k; ++a) from += src[a] * strides_[a];
+            data_[2 * c] = data_[2 * from];
+            data_[2 * c + 1] = data_[2 * from + 1];
+        }
     }
 
     // Multilinear interpolation over the 2^k corners, in the order of the Python loader (corner
