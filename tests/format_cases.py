@@ -260,6 +260,20 @@ def _nan_pixel(src: Source, folder: Path) -> tuple[Path, None]:
     return with_doc(src, folder, "case", src.doc(), channels=ch), None
 
 
+def compressed(src: Source, folder: Path, compression: Any, name: str = "case") -> Path:
+    """The sound table, as half (``pixel_type`` float16), written with ``compression``."""
+    doc = src.doc()
+    doc["pixel_type"] = "float16"
+    halves = {k: v.astype(np.float16) for k, v in src.channels().items()}
+    return write(folder / f"{name}.exr", {"fibertab": json.dumps(doc), "compression": compression}, halves)
+
+
+def _lossy(src: Source, folder: Path) -> tuple[Path, None]:
+    import OpenEXR
+
+    return compressed(src, folder, OpenEXR.B44_COMPRESSION), None
+
+
 def _folder(src: Source, folder: Path) -> tuple[Path, None]:
     (folder / "dir.exr").mkdir()
     return folder / "dir.exr", None
@@ -332,6 +346,8 @@ CASES: dict[str, Callable[[Source, Path], tuple[Path, int | None]]] = {
     "R50": _uint_pixels,
     "R51": _half_pixels,
     "R52": _nan_pixel,
+    "R53": _lossy,
+    "R54": edit(lambda d: d["axes"][4]["samples"].__setitem__(-1, 1e308)),
 }
 
 

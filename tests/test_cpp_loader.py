@@ -169,7 +169,7 @@ def test_refuses_what_the_python_loader_refuses(rid, probe, source, tmp_path):
     assert kind == row.error == type(info.value).__name__
     assert row.pattern(path).match(message), f"{rid}: {message}"
     # the message itself, up to the library's own words for a reason ({reason} rows)
-    if "{reason}" not in row.message and rid not in ("R13",):
+    if "{reason}" not in row.message or rid in ("R13",):  # R13's reasons are FORMAT.md §5's, not a library's
         assert message == str(info.value)
 
 

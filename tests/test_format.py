@@ -61,8 +61,9 @@ def test_refuses_tables_larger_than_half_the_memory(source, tmp_path, monkeypatc
     assert type(exc).__name__ == row.error and row.pattern(source.path).match(str(exc)), str(exc)
 
 
-@pytest.mark.parametrize("bad,why", [("NaN", "NaN"), ("-Infinity", "Infinity"), ("1e999", "overflow"),
-                                     ("1" + "0" * 400, "overflow")])
+@pytest.mark.parametrize("bad,why", [("NaN", "unexpected character 'N'"), ("-Infinity", "invalid number"),
+                                     ("1e999", "number 1e999 beyond float64"),
+                                     ("1" + "0" * 400, "integer 1" + "0" * 39 + " beyond ±9007199254740991")])
 def test_json_is_strict(bad, why, source, tmp_path):
     """NaN, Infinity and numbers beyond float64 are not (portable) JSON: refused as R13, as the C++
     parser refuses them, so that every number in a document is finite."""

@@ -272,12 +272,12 @@ def _hostile(tmp_path, counts):
 
 def test_refuses_huge_tables_before_reading_pixels(tmp_path, monkeypatch, small_table_path):
     path = _hostile(tmp_path, (1024, 1024, 32, 32))  # 2^30 cells: 8 GiB once read
-    assert exrio.read_header(path)["layout"]["width"] == 32768  # a consistent header...
+    assert exrio.inspect(path, chunks=False).doc["layout"]["width"] == 32768  # a consistent header...
 
     def no_pixels(*a, **k):
         raise AssertionError("the pixels were read")
 
-    monkeypatch.setattr(exrio, "read_table", no_pixels)
+    monkeypatch.setattr(exrio, "read_rows", no_pixels)
     with pytest.raises(TableFileError, match=f"more than the {MAX_LOAD_CELLS}"):
         load(path)  # ...refused on its size alone
     with pytest.raises(TableFileError, match="max_cells"):

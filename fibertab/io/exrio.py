@@ -355,6 +355,13 @@ def chunk_fault(path: str | os.PathLike[str], lay: RawLayout) -> str | None:
     return None
 
 
+def check_chunks(path: str | os.PathLike[str], lay: RawLayout) -> None:
+    """Refuse (R49) a file whose offset table says it cannot hold its pixels (:func:`chunk_fault`)."""
+    fault = chunk_fault(path, lay)
+    if fault is not None:
+        raise CorruptFileError(f"'{path}': its pixels cannot be read (truncated or damaged): {fault}")
+
+
 @contextlib.contextmanager
 def quiet_fds() -> Iterator[list[str]]:
     """Run a block with the process' stdout and stderr (file descriptors 1 and 2) captured: the
@@ -411,13 +418,14 @@ class Inspected:
     types: dict[str, str]  # channel -> "float32", "float16" or "uint32"
 
 
-def inspect(path: str | os.PathLike[str]) -> Inspected:
+def inspect(path: str | os.PathLike[str], chunks: bool = True) -> Inspected:
     """The checked header of a table file, without reading its pixels.
 
     Refuses, with the messages of docs/FORMAT.md §10, anything but a single-part scanline EXR with
     the channels diffuse and specular, a valid document and a data window of the layout's size,
     stored with a lossless compression, whose offset table says every chunk of pixels is in the
-    file.
+    file (``chunks=False`` leaves that to :func:`check_chunks`, for a loader that first applies
+    its own limits).
     """
     OpenEXR = _openexr()
     path = Path(path)
@@ -461,9 +469,8 @@ def inspect(path: str | os.PathLike[str]) -> Inspected:
                                    "a table stores every pixel")
     if lay is None:  # OpenEXR read a header that this module's parser could not: say so, read nothing
         raise CorruptFileError(f"'{path}' is a damaged OpenEXR file: its header cannot be parsed")
-    fault = chunk_fault(path, lay)
-    if fault is not None:
-        raise CorruptFileError(f"'{path}': its pixels cannot be read (truncated or damaged): {fault}")
+    if chunks:
+        check_chunks(path, lay)
     types = {k.decode("utf-8"): _TYPE_NAMES.get(v, f"type {v}") for k, v in lay.types.items()}
     return Inspected(doc, lay, types)
 

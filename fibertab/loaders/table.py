@@ -601,9 +601,9 @@ def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conse
     checked before any pixel is read: a table larger than ``max_cells`` (unfolded) or than half
     the machine's memory is refused before memory is allocated for it.
     """
-    from fibertab.io.exrio import inspect
+    from fibertab.io.exrio import check_chunks, inspect
 
-    head = inspect(path)
+    head = inspect(path, chunks=False)
     doc, axes = head.doc, head.doc.pop("_axes")
     cells = unfolded_cells(axes)
     need = cells * 2 * 4  # two float32 channels in memory
@@ -615,6 +615,7 @@ def load(path: str | os.PathLike[str], *, max_cells: int = MAX_LOAD_CELLS, conse
     if mem is not None and need > mem // 2:
         raise TableFileError(f"'{path}': the table ({shape}, {need / 2**30:.1f} GiB) needs more than half "
                              f"of this machine's {mem / 2**30:.1f} GiB of memory")
+    check_chunks(path, head.layout)  # every chunk in the file (R49), before the table is allocated
     for name in CHANNELS:
         kind = head.types[name]
         if kind not in PIXEL_TYPES:

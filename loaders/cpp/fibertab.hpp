@@ -857,10 +857,7 @@ public:
                                std::to_string(it.channel().xSampling) + " x " + std::to_string(it.channel().ySampling) +
                                "); a table stores every pixel");
 
-        // every chunk of pixels in the file (R49), from the offset table, before any allocation
         if (!raw) throw Error("CorruptFileError", q + " is a damaged OpenEXR file: its header cannot be parsed");
-        if (const auto fault = chunk_fault(path, *raw))
-            corrupt(q, "its pixels cannot be read (truncated or damaged): " + *fault);
 
         // the loader's limits (R47, R48), before any pixel is read
         std::uint64_t cells = 1;
@@ -880,6 +877,9 @@ public:
                                               " GiB) needs more than half of this machine's " + gib(double(*mem)) +
                                               " GiB of memory");
 
+        // every chunk of pixels in the file (R49), from the offset table, before any allocation
+        if (const auto fault = chunk_fault(path, *raw))
+            corrupt(q, "its pixels cannot be read (truncated or damaged): " + *fault);
         // the pixels' types (R50, R51), then the pixels (R49, R52), read as float (half converts
         // exactly) a block of rows at a time, each cell put straight where it belongs unfolded (§8)
         const std::string pixel_type = doc["pixel_type"].get<std::string>();
