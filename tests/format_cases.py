@@ -353,3 +353,167 @@ CASES: dict[str, Callable[[Source, Path], tuple[Path, int | None]]] = {
 
 def unfolded_cells(doc: dict[str, Any]) -> int:
     return math.prod(a["count"] * (2 if a.get("folded") else 1) for a in doc["axes"])
+
+
+# ---------------------------------------------------------------------------------------------
+# Hostile files beyond one per row (issue 20): each is refused by both loaders with the same
+# message, which is the expected one where ``HOSTILE`` gives it. ``{at:X}`` in an expected
+# reason stands for the byte offset of the text X in the document (its first occurrence).
+
+def _doc_text(src: Source) -> str:
+    doc = src.doc()
+    doc["zz_note"] = "NOTE"
+    return json.dumps(doc, ensure_ascii=False)
+
+
+def _json_case(change: Callable[[str], str]) -> Callable[[Source, Path], Path]:
+    def build(src: Source, folder: Path) -> Path:
+        return with_doc(src, folder, "hostile", None, text=change(_doc_text(src)))
+    return build
+
+
+def _shown_case(value: Any) -> Callable[[Source, Path], Path]:
+    def build(src: Source, folder: Path) -> Path:
+        doc = src.doc()
+        doc["format"] = value
+        return with_doc(src, folder, "hostile", doc)
+    return build
+
+
+def _compression(name: str) -> Callable[[Source, Path], Path]:
+    def build(src: Source, folder: Path) -> Path:
+        import OpenEXR
+
+        return compressed(src, folder, getattr(OpenEXR, f"{name.upper()}_COMPRESSION"), "hostile")
+    return build
+
+
+def _cut(where: Callable[[bytes], int]) -> Callable[[Source, Path], Path]:
+    def build(src: Source, folder: Path) -> Path:
+        data = src.path.read_bytes()
+        path = folder / "hostile.exr"
+        path.write_bytes(data[:where(data)])
+        return path
+    return build
+
+
+def _header_end(data: bytes) -> int:
+    from fibertab.io.exrio import raw_layout
+
+    import tempfile
+    with tempfile.NamedTemporaryFile(suffix=".exr") as fh:
+        fh.write(data)
+        fh.flush()
+        lay = raw_layout(fh.name)
+    assert lay is not None
+    return lay.header_end
+
+
+def _zero_offset(src: Source, folder: Path) -> Path:
+    data = bytearray(src.path.read_bytes())
+    at = _header_end(bytes(data)) + 8 * 3  # chunk 3: as an interrupted write leaves it
+    data[at:at + 8] = bytes(8)
+    path = folder / "hostile.exr"
+    path.write_bytes(bytes(data))
+    return path
+
+
+def _channel_not_utf8(src: Source, folder: Path) -> Path:
+    import OpenEXR
+
+    ch = src.channels()
+    path = write(folder / "hostile.exr", {"fibertab": json.dumps(src.doc()), "compression": OpenEXR.NO_COMPRESSION},
+                 {"diffuse": ch["diffuse"], "specQQ": ch["specular"]})
+    return _patch(path, b"specQQ", b"spec\xff\xfe")
+
+
+def _sample(axis: int, index: int, value: float) -> Callable[[Source, Path], Path]:
+    def build(src: Source, folder: Path) -> Path:
+        doc = src.doc()
+        doc["axes"][axis]["samples"][index] = value
+        return with_doc(src, folder, "hostile", doc)
+    return build
+
+
+_R13 = "'{path}': the 'fibertab' document is not valid JSON (%s)"
+_R53 = "'{path}': its pixels are %s-compressed; a table uses a lossless compression (none, rle, zips, zip or piz)"
+
+#: name -> (build(src, folder) -> path, error class, expected message or None)
+HOSTILE: dict[str, tuple[Callable[[Source, Path], Path], str, str | None]] = {
+    "bom": (_json_case(lambda t: "\ufeff" + t), "CorruptFileError", _R13 % "byte 0: a byte-order mark (U+FEFF)"),
+    "nul_after": (_json_case(lambda t: t + "\0 ignored?"), "CorruptFileError", _R13 % "byte {at:\0}: a NUL byte"),
+    "nul_in_string": (_json_case(lambda t: t.replace("NOTE", "NO\0TE")), "CorruptFileError",
+                      _R13 % "byte {at:\0}: a NUL byte"),
+    "control_in_string": (_json_case(lambda t: t.replace("NOTE", "NO\x01TE")), "CorruptFileError",
+                          _R13 % "byte {at:\x01}: control character 0x01 in a string"),
+    "lone_high_surrogate": (_json_case(lambda t: t.replace("NOTE", "\\ud83d!")), "CorruptFileError",
+                            _R13 % "byte {at:\\ud83d}: a lone surrogate escape"),
+    "lone_low_surrogate": (_json_case(lambda t: t.replace("NOTE", "\\ude00")), "CorruptFileError",
+                           _R13 % "byte {at:\\ude00}: a lone surrogate escape"),
+    "reversed_pair": (_json_case(lambda t: t.replace("NOTE", "\\ude00\\ud83d")), "CorruptFileError",
+                      _R13 % "byte {at:\\ude00}: a lone surrogate escape"),
+    "invalid_escape": (_json_case(lambda t: t.replace("NOTE", "\\x41")), "CorruptFileError",
+                       _R13 % "byte {at:\\x41}: invalid escape in a string"),
+    "duplicate_key": (_json_case(lambda t: t.replace('"quantity": ', '"quantity": "brdf", "quantity": ', 1)),
+                      "CorruptFileError", _R13 % 'byte {at:"quantity": "intensity"}: duplicate key "quantity"'),
+    "duplicate_escaped_key": (_json_case(lambda t: t.replace('"zz_note": ', '"zz_n\\u006fte": 1, "zz_note": ', 1)),
+                              "CorruptFileError", _R13 % 'byte {at:"zz_note": "NOTE"}: duplicate key "zz_note"'),
+    "integer_2_64": (_json_case(lambda t: t.replace('"format_version": 1', '"format_version": 18446744073709551616')),
+                     "CorruptFileError", _R13 % "byte {at:18446744073709551616}: integer 18446744073709551616 "
+                                                "beyond ±9007199254740991"),
+    "integer_2_53": (_json_case(lambda t: t.replace('"NOTE"', "-9007199254740992")), "CorruptFileError",
+                     _R13 % "byte {at:-9007199254740992}: integer -9007199254740992 beyond ±9007199254740991"),
+    "number_1e400": (_json_case(lambda t: t.replace('"NOTE"', "-1.5E+400")), "CorruptFileError",
+                     _R13 % "byte {at:-1.5E+400}: number -1.5E+400 beyond float64"),
+    "trailing_data": (_json_case(lambda t: t + " [7]"), "CorruptFileError",
+                      _R13 % "byte {at:[7]}: data after the document"),
+    "ends_early": (_json_case(lambda t: t[:-1]), "CorruptFileError", _R13 % "byte {end}: the document ends early"),
+    "single_quotes": (_json_case(lambda t: t.replace('"NOTE"', "'NOTE'")), "CorruptFileError",
+                      _R13 % "byte {at:'NOTE'}: unexpected character '''"),
+    "non_ascii_outside_strings": (_json_case(lambda t: t.replace('"NOTE"', "é")), "CorruptFileError",
+                                  _R13 % "byte {at:é}: unexpected byte 0xc3"),
+    "leading_zero": (_json_case(lambda t: t.replace('"NOTE"', "[0x]")), "CorruptFileError",
+                     _R13 % "byte {at:x]}: unexpected character 'x'"),
+    "count_written_6.0": ((lambda src, folder: with_doc(src, folder, "hostile", None, text=json.dumps(src.doc())
+                                                        .replace('"count": 12,', '"count": 12.0,', 1))),
+                          "CorruptFileError", "'{path}': axis theta_l: count does not match its samples"),
+    "format_long_text": (_shown_case("é" * 100), "CorruptFileError",
+                         "'{path}': the document's format is \"" + "é" * 79 + ", not \"fibertab\""),
+    "format_big_numbers": (_shown_case([1e15, 1e16, 1e-4, 1e-5, -0.0, 1e300]), "CorruptFileError",
+                           "'{path}': the document's format is [1000000000000000.0, 1e+16, 0.0001, 1e-05, -0.0, "
+                           "1e+300], not \"fibertab\""),
+    "format_small_numbers": (_shown_case([1.5, 123456789.125, 5e-324, 3, -2.5e-7]), "CorruptFileError",
+                             "'{path}': the document's format is [1.5, 123456789.125, 5e-324, 3, -2.5e-07], "
+                             "not \"fibertab\""),
+    "format_object": (_shown_case({"b": [True, None], "a": {"x": "\n"}}), "CorruptFileError",
+                      "'{path}': the document's format is {\"b\": [true, null], \"a\": {\"x\": \"\\n\"}}, "
+                      "not \"fibertab\""),
+    "b44a": (_compression("b44a"), "CorruptFileError", _R53 % "b44a"),
+    "pxr24": (_compression("pxr24"), "CorruptFileError", _R53 % "pxr24"),
+    "dwaa": (_compression("dwaa"), "CorruptFileError", _R53 % "dwaa"),
+    "dwab": (_compression("dwab"), "CorruptFileError", _R53 % "dwab"),
+    "cut_in_half": (_cut(lambda d: len(d) // 2), "CorruptFileError", None),
+    "cut_in_offset_table": (_cut(lambda d: _header_end(d) + 12), "CorruptFileError",
+                            "'{path}': its pixels cannot be read (truncated or damaged): the file ends at byte {size}, "
+                            "inside its offset table of 45 chunks"),
+    "zero_offset": (_zero_offset, "CorruptFileError",
+                    "'{path}': its pixels cannot be read (truncated or damaged): chunk 3 of 45 is missing or lies "
+                    "beyond the end of the file ({size} bytes)"),
+    "channel_name_not_utf8": (_channel_not_utf8, "CorruptFileError", "'{path}': its header holds text that is not UTF-8"),
+    "H_sample_huge": (_sample(4, -1, 1e308), "CorruptFileError", "'{path}': axis H: samples must lie in [0, √3]"),
+    "theta_sample_beyond_pole": (_sample(0, 0, -1.5707963267948968), "CorruptFileError",
+                                 "'{path}': axis theta_l: samples must lie in [-π/2, π/2]"),
+}
+
+
+def expected(message: str, path: Path) -> str:
+    """An expected message of :data:`HOSTILE` for the file at ``path``."""
+    import OpenEXR
+
+    out = message.replace("{path}", str(path)).replace("{size}", str(path.stat().st_size))
+    if "{at:" in out or "{end}" in out:
+        text = OpenEXR.File(str(path), header_only=True).header()["fibertab"].encode("utf-8")
+        out = out.replace("{end}", str(len(text)))
+        for m in re.findall(r"\{at:(.*?)\}(?=:)", out, re.S):
+            out = out.replace("{at:" + m + "}", str(text.index(m.encode("utf-8"))))
+    return out

@@ -20,7 +20,7 @@ from fibertab.io import exrio
 from fibertab.frame import direction
 from fibertab.models.base import SQRT3
 from fibertab.tabulate import make_spec, tabulate
-from format_cases import CASES, FORMAT_MD, Source, refusals
+from format_cases import CASES, FORMAT_MD, HOSTILE, Source, expected, refusals
 
 ROOT = FORMAT_MD.parents[1]
 HEADER = ROOT / "loaders" / "cpp" / "fibertab.hpp"
@@ -171,6 +171,24 @@ def test_refuses_what_the_python_loader_refuses(rid, probe, source, tmp_path):
     # the message itself, up to the library's own words for a reason ({reason} rows)
     if "{reason}" not in row.message or rid in ("R13",):  # R13's reasons are FORMAT.md §5's, not a library's
         assert message == str(info.value)
+
+
+@pytest.mark.parametrize("name", list(HOSTILE))
+def test_hostile_files_get_the_python_loaders_refusal(name, probe, source, tmp_path):
+    """Issue 20's hostile files: the C++ loader refuses each with the Python loader's kind and
+    exactly its message (JSON faults with FORMAT.md §5's reasons and byte offsets, values shown
+    as Python shows them, truncations found in the offset table)."""
+    build, error, message = HOSTILE[name]
+    path = build(source, tmp_path)
+    with pytest.raises(errors.TableFileError) as info:
+        fibertab.load(path)
+    rc, out = _check(probe, path)
+    assert rc == 3, out
+    kind, cpp = out.split("\t", 1)
+    assert kind == error == type(info.value).__name__
+    assert cpp == str(info.value)
+    if message is not None:
+        assert cpp == expected(message, path)
 
 
 def test_example_program_builds_and_runs(tables, tmp_path):

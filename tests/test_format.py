@@ -17,7 +17,7 @@ from fibertab import errors
 from fibertab.io import exrio
 from fibertab.loaders import table as table_module
 from fibertab.tabulate import make_spec, tabulate
-from format_cases import CASES, FORMAT_MD, Source, key_table, refusals, with_doc
+from format_cases import CASES, FORMAT_MD, HOSTILE, Source, expected, key_table, refusals, with_doc
 
 ROOT = FORMAT_MD.parents[1]
 
@@ -191,3 +191,58 @@ def test_the_worked_example_is_a_real_export():
     assert [a["count"] for a in doc["axes"]] == [2, 3, 4, 6, 3]  # stored (folded) counts
     assert doc["layout"]["width"] == 3 * 6 and doc["layout"]["height"] == 3 * 2 * 4
     assert "fibertab:generator" in stored and "fibertab:param:spec_cos      int     0" in stored
+
+
+@pytest.mark.parametrize("name", list(HOSTILE))
+def test_hostile_files_are_refused_with_one_line(name, source, tmp_path):
+    """Issue 20's hostile files (JSON's edge cases, lossy compressions, truncations, non-UTF-8 channel
+    names, samples out of range): a TableFileError with the message FORMAT.md gives, no traceback.
+    tests/test_cpp_loader.py checks that the C++ loader gives the same message for each."""
+    build, error, message = HOSTILE[name]
+    path = build(source, tmp_path)
+    exc = _refused(path)
+    assert type(exc).__name__ == error, str(exc)
+    assert "\n" not in str(exc)
+    if message is not None:
+        assert str(exc) == expected(message, path)
+
+
+def test_json_at_its_limits_is_accepted(source, tmp_path):
+    """What §5 accepts: a surrogate pair, escapes, ±(2^53 − 1), numbers that underflow to 0,
+    samples exactly at ±π/2, unknown keys in any order."""
+    doc = source.doc()
+    doc["axes"][2]["samples"][0], doc["axes"][2]["samples"][-1] = -math.pi / 2, math.pi / 2
+    text = json.dumps(doc).replace('"format": "fibertab"', '"note": "\\ud83d\\ude00 \\u00e9\\n", '
+                                   '"big": [9007199254740991, -9007199254740991, 1e-400, 0.0e0], "format": "fibertab"')
+    assert "\\ud83d" in text
+    t = fibertab.load(with_doc(source, tmp_path, "limits", None, text=text))
+    assert t.meta["note"] == "😀 é\n" and t.meta["big"][:2] == [2**53 - 1, -(2**53 - 1)]
+
+
+def test_info_refuses_a_truncated_table_and_keeps_stdout_clean(source, tmp_path):
+    """``fibertab info`` reads the offset table (cheap), so a copy cut in half exits 1 with one
+    line; nothing of OpenEXR's own reporting reaches stdout or stderr, also when pixels are damaged."""
+    import subprocess
+    import sys
+
+    data = source.path.read_bytes()
+    cut = tmp_path / "cut.exr"
+    cut.write_bytes(data[: len(data) // 2])
+    env = {**__import__("os").environ, "PYTHONPATH": f"{ROOT}:{ROOT / 'cli'}"}
+    proc = subprocess.run([sys.executable, "-m", "fibertab_cli", "info", str(cut)], capture_output=True, text=True,
+                          env=env, timeout=120)
+    assert proc.returncode == 1 and proc.stdout == "", proc.stdout
+    assert proc.stderr.startswith("Error: ") and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "truncated" in proc.stderr and "Exception raised" not in proc.stderr
+    # the chunks all there, one of them damaged inside: OpenEXR fails while decompressing it
+    from fibertab.io.exrio import inspect
+    head = inspect(source.path)
+    raw = bytearray(data)
+    mid = head.layout.header_end + 8 * head.layout.chunks + 200
+    raw[mid:mid + 64] = bytes(range(64))
+    bad = tmp_path / "bad.exr"
+    bad.write_bytes(bytes(raw))
+    code = "import fibertab, sys\nfrom fibertab.errors import TableFileError\ntry:\n fibertab.load(sys.argv[1])\nexcept TableFileError as e:\n print(e, file=sys.stderr)"
+    proc = subprocess.run([sys.executable, "-c", code, str(bad)], capture_output=True, text=True, env=env, timeout=120)
+    assert proc.stdout == "", proc.stdout
+    assert len(proc.stderr.strip().splitlines()) == 1 and "cannot be read" in proc.stderr, proc.stderr

@@ -805,6 +805,11 @@ public:
             parts = file->parts();
             file->header(0);
         } catch (const std::exception& e) {
+            // OpenEXR 3.1 reads the offset table when it opens a file: a file cut inside it is
+            // refused there, for what it is (R49, as the Python loader says), not as a bad header
+            if (raw)
+                if (const auto fault = chunk_fault(path, *raw))
+                    corrupt(q, "its pixels cannot be read (truncated or damaged): " + *fault);
             throw Error("CorruptFileError", q + " is a damaged OpenEXR file: " + e.what());
         }
         const Imf::Header& header = file->header(0);
