@@ -39,6 +39,12 @@ ZIP compression dominates."""),
      ["bench_large.py"],
      """64 samples on every angle axis and 16 heights, 2.7·10⁸ cells, exported by the command line
 in a child process; its peak resident memory against the size of the output."""),
+    ("Loading: peak memory against R48's budget",
+     ["bench_memory.py"],
+     """A 1.2 MB ZIP file of zeros declaring 2²⁸ half cells (R47's default limit) loaded by
+`fibertab.load` and by the C++ header in a child process each: its peak resident memory against
+8 bytes per unfolded cell, the budget R48 compares with half the machine's memory; and the
+same file cut to 148 kB, refused from its offset table before anything is allocated."""),
     ("Lookups in a loaded table",
      ["bench_lookup.py"],
      "Vectorised multilinear lookups of `Table.eval` per second."),
