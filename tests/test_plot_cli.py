@@ -98,3 +98,17 @@ def test_progress_on_stderr_and_checks_before_any_work(run, small_table_path, tm
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pyvista" else real(name, *a))
     r = run("plot", small_table_path, "-o", tmp_path / "x.png")
     assert r.exit_code == 1 and "needs pyvista" in r.output and len(r.output.splitlines()) == 1
+
+
+@pytest.mark.parametrize("H,message", [(5, "H must lie in [0, 1.73205]"), (-0.5, "H must lie in [0, 1.73205]")])
+def test_a_height_the_table_cannot_show_is_refused_before_its_pixels_are_read(run, small_table_path, tmp_path,
+                                                                             monkeypatch, H, message):
+    from fibertab.io import exrio
+
+    def no_pixels(*a, **k):
+        raise AssertionError("the table's pixels were read")
+
+    monkeypatch.setattr(exrio, "read_rows", no_pixels)
+    monkeypatch.setattr(exrio, "read_table", no_pixels)
+    r = run("plot", small_table_path, "-H", H, "-o", tmp_path / "lobe.png", "-q")
+    assert r.exit_code == 2 and message in r.output and len(r.output.strip().splitlines()) == 1, r.output

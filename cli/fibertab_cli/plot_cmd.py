@@ -110,7 +110,11 @@ def command(file: Path | None, model: str | None, params: tuple[str, ...], quant
         if file is not None and quantity is not None:
             raise ParameterError("--quantity applies to a model alone; a table shows the quantity it stores")
         if file is not None:
-            read_header(file)  # a missing, foreign or damaged file is refused before any progress shows
+            doc = read_header(file)  # a missing, foreign or damaged file is refused before any progress shows
+            if height is not None and model is None:  # and a height it cannot show, before its pixels are read
+                from fibertab.figures.lobes.sources import check_table_height
+
+                check_table_height(doc, file, height)
         if output is None and not _has_display():
             raise plot.PlotError("no display for an interactive window (DISPLAY is not set); "
                                  "use -o PNG to render off-screen")

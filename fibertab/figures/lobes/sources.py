@@ -10,6 +10,7 @@ import abc
 import math
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
@@ -254,16 +255,31 @@ def resolve_height(settings: LobeSettings, *sources: LobeSource | None) -> float
     ranged = next((s.height_range for s in sources if s is not None and s.height_range), None)
     if settings.H is None:
         return fixed if fixed is not None else (ranged[0] if ranged else 0.0)
+    return _checked_height(settings.H, first.label, first.model, fixed, ranged)
+
+
+def _checked_height(H: float, label: str, model: str, fixed: float | None,
+                    ranged: tuple[float, float] | None) -> float:
     if fixed is not None:
-        if not math.isclose(settings.H, fixed, abs_tol=1e-9):
-            raise ParameterError(f"this {first.label} holds H = {fixed:g} only; got H = {settings.H:g}")
+        if not math.isclose(H, fixed, abs_tol=1e-9):
+            raise ParameterError(f"this {label} holds H = {fixed:g} only; got H = {H:g}")
         return fixed
     if ranged is None:
-        raise ParameterError(f"{first.label} ({first.model}) has no topology height H")
+        raise ParameterError(f"{label} ({model}) has no topology height H")
     lo, hi = ranged
-    if not lo - 1e-12 <= settings.H <= hi + 1e-12:
-        raise ParameterError(f"H must lie in [{lo:g}, {hi:g}] for {first.label}; got {settings.H:g}")
-    return settings.H
+    if not lo - 1e-12 <= H <= hi + 1e-12:
+        raise ParameterError(f"H must lie in [{lo:g}, {hi:g}] for {label}; got {H:g}")
+    return H
+
+
+def check_table_height(doc: dict[str, Any], path: Any, H: float) -> float:
+    """:func:`resolve_height` for a table shown with its own model, from its checked header alone
+    (``exrio.read_header``): a height the table cannot show is refused before its pixels are read."""
+    axes = doc["_axes"]
+    ranged = (float(axes[-1].samples[0]), float(axes[-1].samples[-1])) if axes[-1].name == "H" else None
+    fixed = doc.get("fixed", {}).get("H")
+    label = f"table {Path(path).name}"
+    return _checked_height(H, label, str(doc["model"]["name"]), None if fixed is None else float(fixed), ranged)
 
 
 def lobe_values(source: LobeSource, settings: LobeSettings, theta_v: ArrayLike, phi_e: ArrayLike,
