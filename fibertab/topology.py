@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from fibertab.errors import ParameterError
 from fibertab.models.base import SQRT3
 
-__all__ = ["SQRT3", "MAP_RANGE", "map_offset", "effective_height", "height_from_shading", "height_from_beta",
+__all__ = ["SQRT3", "MAP_RANGE", "map_offset", "check_texels", "effective_height", "height_from_shading", "height_from_beta",
            "TORUS_RADIUS_RATIO", "TORUS_MAPPINGS", "torus_compression", "climb", "height_from_compression",
            "torus_height"]
 
@@ -37,19 +37,27 @@ def map_offset(b: ArrayLike) -> NDArray[np.float64]:
     return 0.5 * np.asarray(b, dtype=np.float64) - MAP_RANGE
 
 
-def effective_height(H_math: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
-    """H_eff = clamp(H_math + m(b), 0, √3): the height a topology map gives (clamped, not wrapped).
-
-    ``H_math`` is the mathematical height of the surface at the point (what the lookup would use
-    without a map); ``b`` the map's texel there, which must lie in [0, 1] (NaN included, anything
-    else is refused rather than clamped: it is a map that was not normalised).
-    """
+def check_texels(b: ArrayLike) -> NDArray[np.float64]:
+    """``b`` as float64 if every texel lies in [0, 1]; else the refusal of docs/FORMAT.md §9 (a
+    texel outside [0, 1], or NaN, is a map that was not normalised: refused, never clamped). The
+    one check of the rule, for every loader that sees texels as numbers: lookups, the renderer's
+    maps and map images, the Mitsuba plugin's bitmap textures."""
     b = np.asarray(b, dtype=np.float64)
     bad = ~((b >= 0.0) & (b <= 1.0))
     if bad.any():
         first = b[bad].flat[0]
         raise ParameterError(f"topology-map texels b must lie in [0, 1] (MODEL.md §6.1); got {first} "
                              f"({int(bad.sum())} of {b.size} outside)")
+    return b
+
+
+def effective_height(H_math: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """H_eff = clamp(H_math + m(b), 0, √3): the height a topology map gives (clamped, not wrapped).
+
+    ``H_math`` is the mathematical height of the surface at the point (what the lookup would use
+    without a map); ``b`` the map's texel there, which must lie in [0, 1] (:func:`check_texels`).
+    """
+    b = check_texels(b)
     return np.clip(np.asarray(H_math, dtype=np.float64) + map_offset(b), 0.0, SQRT3)
 
 

@@ -252,3 +252,33 @@ def test_half_float_upload_and_half_tables(ctx, table, runtime, tmp_path):
     want, inside = _sphere_reference(ht, LIGHT, 0.9)
     assert np.abs(got[inside] - want[inside]).max() <= 1e-3 * ht.peaks.max()
     gpu.release()
+
+
+TEXELS = """
+#version 330 core
+#include "fibertab.glsl"
+uniform sampler2D texels;
+uniform float H_math;
+out vec2 colour;
+void main()
+{
+    float b = texelFetch(texels, ivec2(gl_FragCoord.xy), 0).r;
+    colour = vec2(ft_effective_height(H_math, b), b);
+}
+"""
+
+
+def test_topology_texels_outside_the_unit_interval_are_saturated(ctx, table):
+    """FORMAT.md §9: a shader cannot refuse a texel outside [0, 1]; ft_effective_height saturates
+    it (b < 0 as 0, b > 1 as 1) and takes NaN as ½, and inside [0, 1] is the Python rule."""
+    b = np.array([-1.0, -1e-6, 0.0, 0.3, 1.0, 1.5, 7.0, np.nan], dtype=np.float32)
+    tex = ctx.texture((b.size, 1), 1, b.tobytes(), dtype="f4")
+    gpu = gl.upload(ctx, table)
+    for H_math in (0.1, 0.9, 1.6):
+        got = _render(ctx, TEXELS, gpu, (b.size, 1), {"H_math": H_math}, textures=[("texels", tex)])[0, :, 0]
+        saturated = np.where(np.isnan(b), 0.5, np.clip(b, 0.0, 1.0))
+        from fibertab.topology import effective_height
+
+        np.testing.assert_allclose(got, effective_height(H_math, saturated), rtol=0, atol=1e-6)
+    gpu.release()
+    tex.release()

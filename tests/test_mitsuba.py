@@ -462,3 +462,40 @@ def test_white_furnace_with_conserve_energy(scalar, small_table_path, rng):
     mean, err = albedo(mi.load_dict(dict(props, diffuse_reflectance=0.0, specular_reflectance=1.0)), grazing,
                        mi.TransportMode.Importance)
     assert mean > 1.0 + 4 * err
+
+
+def test_topology_texels_outside_the_unit_interval(scalar, small_table_path, rng):
+    """FORMAT.md §9's one rule: stored texels outside [0, 1] (a uniform value, a bitmap's data)
+    are refused when the scene loads, with the loaders' message; what a lookup still meets
+    outside [0, 1] (a texture computing it) is saturated, and NaN taken as ½, as the GLSL does."""
+    base = {"type": "fibertab", "filename": str(small_table_path), "height": 0.9,
+            "diffuse_reflectance": 1.0, "specular_reflectance": 1.0}
+    message = r"topology-map texels b must lie in \[0, 1\] \(MODEL.md §6.1\); got "
+    for texture in ({"type": "uniform", "value": 1.5},
+                    {"type": "bitmap", "raw": True,
+                     "bitmap": mi.Bitmap(np.array([[0.2, 0.4], [-0.3, 0.5]], dtype=np.float32))}):
+        with pytest.raises(Exception, match=message):
+            mi.load_dict({**base, "topology": texture})
+
+    class Computed(mi.Texture):  # a texture whose lookups return a fixed number, with nothing stored
+        def __init__(self, props):
+            mi.Texture.__init__(self, props)
+            self.b = props["b"]
+
+        def eval_1(self, si, active=True):
+            return self.b
+
+        def traverse(self, callback):
+            pass
+
+    mi.register_texture("fibertab_test_computed", lambda props: Computed(props))
+    L, V = _upper(rng, 20), _upper(rng, 20)
+
+    def shade(b):
+        bsdf = mi.load_dict({**base, "topology": {"type": "fibertab_test_computed", "b": b}})
+        return np.array([bsdf.eval(mi.BSDFContext(), _si(v), mi.Vector3f(*l))[0] for l, v in zip(L, V)])
+
+    np.testing.assert_array_equal(shade(2.5), shade(1.0))
+    np.testing.assert_array_equal(shade(-4.0), shade(0.0))
+    np.testing.assert_array_equal(shade(float("nan")), shade(0.5))
+    assert not np.array_equal(shade(1.0), shade(0.0))

@@ -120,3 +120,25 @@ def test_load_map_reads_8_and_16_bit_and_colour_images(tmp_path):
         load_map(tmp_path / "bad.png")
     with pytest.raises(MapFileError, match="does not exist"):
         load_map(tmp_path / "missing.png")
+
+
+def test_topology_texels_outside_the_unit_interval_are_refused(tmp_path):
+    """FORMAT.md §9's one rule in the renderer: a floating-point map image with a texel outside
+    [0, 1] or NaN is refused with the loaders' message (it was clipped), and so is such a map
+    given to the scene as an array."""
+    from PIL import Image
+
+    from fibertab.errors import ParameterError
+    from fibertab.figures import render as rd
+
+    message = r"topology-map texels b must lie in \[0, 1\] \(MODEL.md §6.1\); got "
+    for bad in (1.5, -0.25, np.nan):
+        img = np.array([[0.0, 0.5], [bad, 1.0]], dtype=np.float32)
+        Image.fromarray(img, "F").save(tmp_path / "f.tiff")
+        with pytest.raises(MapFileError, match="the map image .*: " + message):
+            load_map(tmp_path / "f.tiff")
+        with pytest.raises(ParameterError, match=message):
+            rd.Scene(rd.Settings(width=8, height=8, samples=1), topology_map=np.tile(img, (2, 2)))
+    good = np.array([[0.0, 0.25], [0.75, 1.0]], dtype=np.float32)
+    Image.fromarray(good, "F").save(tmp_path / "g.tiff")
+    np.testing.assert_array_equal(load_map(tmp_path / "g.tiff"), good)

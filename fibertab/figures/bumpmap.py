@@ -1,6 +1,6 @@
 """Topology maps: a built-in procedural fibrous bump map, greyscale images, and sampling them.
 
-A topology map holds texels b ∈ [0, 1]; the renderer turns them into heights with
+A topology map holds texels b ∈ [0, 1] (others are refused, docs/FORMAT.md §9); the renderer turns them into heights with
 :func:`fibertab.topology.effective_height` (m = 0.5·b − 0.25, H_eff = clamp(H_math + m, 0, √3),
 MODEL.md §6.1). Map rows run along the fibres and columns across them: on the torus, image x
 follows the ring (the major angle u) and image y the tube (the minor angle v, from the outer
@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fibertab.errors import FibertabError, ParameterError
+from fibertab.topology import check_texels
 
 __all__ = ["MapFileError", "DEFAULT_SEED", "fibrous_map", "load_map", "sample_map"]
 
@@ -95,8 +96,10 @@ def fibrous_map(seed: int = DEFAULT_SEED, size: tuple[int, int] = (256, 256), *,
 def load_map(path: str | os.PathLike[str]) -> Array:
     """A greyscale image (any format Pillow reads) as texels in [0, 1], ``[rows, columns]``.
 
-    8-bit images are divided by 255, 16-bit ones by 65535; floating-point images are clipped to
-    [0, 1]; colour images are converted to luma first (ITU-R 601, Pillow's ``convert("L")``).
+    8-bit images are divided by 255, 16-bit ones by 65535, floating-point images are taken as
+    they are; colour images are converted to luma first (ITU-R 601, Pillow's ``convert("L")``).
+    A floating-point image with a texel outside [0, 1] or NaN is refused (docs/FORMAT.md §9: a map
+    that was not normalised), as every loader refuses such texels.
     """
     try:
         from PIL import Image, UnidentifiedImageError
@@ -125,9 +128,10 @@ def load_map(path: str | os.PathLike[str]) -> Array:
         raise MapFileError(f"cannot read the map image '{path}': {exc}") from None
     if arr.ndim != 2 or min(arr.shape) < 2:
         raise MapFileError(f"the map image '{path}' must be a 2-D image of at least 2 x 2 pixels")
-    if not np.all(np.isfinite(arr)):
-        raise MapFileError(f"the map image '{path}' holds non-finite values")
-    return np.clip(arr, 0.0, 1.0)
+    try:
+        return check_texels(arr)
+    except ParameterError as exc:
+        raise MapFileError(f"the map image '{path}': {exc}") from None
 
 
 def sample_map(texels: ArrayLike, s: ArrayLike, t: ArrayLike) -> Array:

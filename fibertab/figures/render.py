@@ -54,7 +54,7 @@ from fibertab.frame import angles, tbn_from_tangent_normal, to_fibre_frame
 from fibertab.models import get_model
 from fibertab.models.base import Params
 from fibertab.loaders.shading import shade
-from fibertab.topology import TORUS_MAPPINGS, TORUS_RADIUS_RATIO, effective_height, torus_height
+from fibertab.topology import TORUS_MAPPINGS, TORUS_RADIUS_RATIO, check_texels, effective_height, torus_height
 from fibertab.figures.torus import Camera, Hits, Torus
 
 __all__ = [
@@ -169,10 +169,9 @@ class Scene:
         self.hits: Hits = settings.camera.cast(self.torus)
         #: the topology map's texels, [rows along the fibres, columns across them]
         self.map = fibrous_map() if topology_map is None else np.asarray(topology_map, dtype=np.float64)
-        if self.map.ndim != 2 or self.map.size < 4 or np.any(~np.isfinite(self.map)):
-            raise ParameterError("a topology map is a finite 2-D array of texels in [0, 1]")
-        if self.map.min() < 0.0 or self.map.max() > 1.0:
-            raise ParameterError("topology-map texels must lie in [0, 1] (MODEL.md §6.1)")
+        if self.map.ndim != 2 or self.map.size < 4:
+            raise ParameterError("a topology map is a 2-D array of texels in [0, 1]")
+        check_texels(self.map)  # FORMAT.md §9: NaN or outside [0, 1] is refused, not clamped
 
     @property
     def camera(self) -> Camera:

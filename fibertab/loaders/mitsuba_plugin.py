@@ -18,6 +18,9 @@ Properties:
   ``specular_reflectance`` k_s: colours or textures (0.5 and 0.5).
 * ``height``: H in [0, √3] of a 5-D hast2006 table (0 by default); ``topology``: a texture of
   topology-map texels b ∈ [0, 1], H_eff = clamp(height + 0.5·b − 0.25, 0, √3) (MODEL.md §6.1).
+  A texture whose stored values (a bitmap's data, a constant's or checkerboard's values) hold a
+  texel outside [0, 1] or NaN is refused when the scene loads (FORMAT.md §9); what a lookup
+  still meets outside [0, 1] (another texture's values) is saturated, and NaN taken as ½.
 * The fibre tangent, in the shading frame (s = ∂p/∂u made orthogonal to the shading normal,
   t = n × s, n): ``tangent`` = ``"dpdu"`` (the default: fibres along u) or ``"dpdv"``; then
   turned about n by ``rotation`` (degrees; a number or a texture); or, instead of both,
@@ -116,6 +119,21 @@ def tables_in_memory() -> int:
     return len(_tables)
 
 
+def _check_topology(mi: Any, texture: Any) -> None:
+    """Refuse a topology texture whose stored values hold a texel outside [0, 1] or NaN (FORMAT.md
+    §9), as the other loaders refuse such texels; a lookup cannot raise per pixel."""
+    import numpy as np
+
+    from fibertab.topology import check_texels
+
+    for key, value in mi.traverse(texture).items():
+        if key.split(".")[-1] in ("data", "value"):
+            try:
+                check_texels(np.asarray(value, dtype=np.float64))
+            except ParameterError as exc:
+                raise ParameterError(f"the 'topology' texture ({key}): {exc}") from None
+
+
 def register(name: str = PLUGIN) -> None:
     """Register the BSDF under ``name`` for the current Mitsuba variant (set one first)."""
     mi = _mitsuba()
@@ -164,6 +182,8 @@ def _make_class(mi: Any) -> type:
             self.kd = props.get_texture("diffuse_reflectance", DEFAULT_DIFFUSE)
             self.ks = props.get_texture("specular_reflectance", DEFAULT_SPECULAR)
             self.topology = props.get_texture("topology") if "topology" in props else None
+            if self.topology is not None:
+                _check_topology(mi, self.topology)
             self.height = float(props.get("height", self.table.fixed_height or 0.0))
             if not 0.0 <= self.height <= SQRT3 + 1e-9:
                 raise ParameterError(f"height must lie in [0, √3]; got {self.height}")
@@ -241,6 +261,7 @@ def _make_class(mi: Any) -> type:
             if self.topology is None:
                 return self.height
             b = self.topology.eval_1(si, active)
+            b = dr.select(dr.isnan(b), 0.5, dr.clip(b, 0.0, 1.0))  # as a shader does (FORMAT.md §9)
             return dr.clip(self.height + 0.5 * b - 0.25, 0.0, SQRT3)
 
         def _enabled(self, ctx: Any) -> tuple[bool, bool]:

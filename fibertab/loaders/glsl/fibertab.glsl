@@ -118,10 +118,14 @@ vec2 ft_lookup_world(vec3 L, vec3 V, vec3 tangent, vec3 normal, float H)
     return ft_lookup(m * L, m * V, H);
 }
 
-// A topology map's texel b in [0, 1] moves the height by 0.5 b - 0.25 (MODEL.md 6.1): clamped.
+// A topology map's texel b in [0, 1] moves the height by 0.5 b - 0.25, the sum clamped to
+// [0, sqrt 3] (MODEL.md 6.1). A shader cannot refuse a texel outside [0, 1] as the other loaders
+// do (FORMAT.md 9): it saturates it (b < 0 acts as 0, b > 1 as 1) and takes a NaN texel as 1/2,
+// no offset. An 8- or 16-bit UNORM texture holds [0, 1] only.
 float ft_effective_height(float H_math, float b)
 {
-    return clamp(H_math + 0.5 * b - 0.25, 0.0, FT_SQRT3);
+    float t = isnan(b) ? 0.5 : clamp(b, 0.0, 1.0);
+    return clamp(H_math + 0.5 * t - 0.25, 0.0, FT_SQRT3);
 }
 
 // (I_d, I_s) = f (N.L) per channel, for unit vectors in the fibre frame (an intensity table's
