@@ -194,3 +194,21 @@ def test_written_files_get_the_usual_permissions(small_tab, tmp_path):
     os.umask(umask)
     p = exrio.write_table(tmp_path / "t.exr", small_tab)
     assert p.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_openexr_reports_are_kept_off_stdout_and_stderr(capfd):
+    """exrio.quiet_fds: what OpenEXR prints while a call fails becomes the refusal's reason and
+    reaches neither stdout nor stderr; another writer's output during a call that succeeds does."""
+    import os
+
+    with exrio.quiet_fds() as said:
+        os.write(1, b"other output\n")
+        os.write(2, b"Warning: Exception raised reading pixel data for part 0\n")
+    assert said == ["Warning: Exception raised reading pixel data for part 0"]
+    out, err = capfd.readouterr()
+    assert out == "other output\n" and err == ""
+    with pytest.raises(RuntimeError), exrio.quiet_fds() as said:
+        os.write(2, b"x.exr: (EXR_ERR_BAD_CHUNK_LEADER) corrupt leader\n")
+        raise RuntimeError("failed")
+    assert said == ["x.exr: (EXR_ERR_BAD_CHUNK_LEADER) corrupt leader"]
+    assert capfd.readouterr() == ("", "")

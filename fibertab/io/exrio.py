@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import re
 import struct
 import sys
 import tempfile
@@ -362,28 +363,47 @@ def check_chunks(path: str | os.PathLike[str], lay: RawLayout) -> None:
         raise CorruptFileError(f"'{path}': its pixels cannot be read (truncated or damaged): {fault}")
 
 
+#: what OpenEXR prints about a file it cannot read (never passed on, even after a success)
+_OPENEXR_SAYS = re.compile(r"Exception raised|EXR_ERR_|\(EXR_")
+
+
 @contextlib.contextmanager
 def quiet_fds() -> Iterator[list[str]]:
-    """Run a block with the process' stdout and stderr (file descriptors 1 and 2) captured: the
-    OpenEXR library prints its own warnings there ("Exception raised reading pixel data ...").
-    Yields a list that holds the captured lines afterwards (the first one is a refusal's reason)."""
+    """Run a block of OpenEXR calls with the process' stdout and stderr (file descriptors 1 and 2)
+    captured: OpenEXR prints its own reports of a file it cannot read there ("Exception raised
+    reading pixel data ...", "(EXR_ERR_BAD_CHUNK_LEADER) ..."), which must not reach a program's
+    output. Yields a list that holds the captured lines if the block raises (the first one is a
+    refusal's reason); if it completes, whatever was captured (another thread's output) is
+    written on to where it was going."""
     lines: list[str] = []
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             stream.flush()
     saved = [os.dup(1), os.dup(2)]
-    with tempfile.TemporaryFile() as sink:
-        try:
-            os.dup2(sink.fileno(), 1)
-            os.dup2(sink.fileno(), 2)
-            yield lines
-        finally:
-            os.dup2(saved[0], 1)
-            os.dup2(saved[1], 2)
-            for fd in saved:
-                os.close(fd)
+    sinks = [tempfile.TemporaryFile(), tempfile.TemporaryFile()]
+    failed = False
+    try:
+        os.dup2(sinks[0].fileno(), 1)
+        os.dup2(sinks[1].fileno(), 2)
+        yield lines
+    except BaseException:
+        failed = True
+        raise
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd, sink in zip(saved, sinks):
             sink.seek(0)
-            lines.extend(ln.strip() for ln in sink.read().decode("utf-8", "replace").splitlines() if ln.strip())
+            text = sink.read()
+            sink.close()
+            said = [ln for ln in text.decode("utf-8", "replace").splitlines(keepends=True) if ln.strip()]
+            ours = [ln for ln in said if failed or _OPENEXR_SAYS.search(ln)]
+            lines.extend(ln.strip() for ln in ours)
+            rest = "".join(ln for ln in said if ln not in ours)
+            if rest:
+                with contextlib.suppress(OSError):
+                    os.write(fd, rest.encode("utf-8"))
+            os.close(fd)
 
 
 def _sniff(path: Path) -> None:
