@@ -2,7 +2,9 @@
 //
 // The C++ twin of the Python loader (fibertab.load, Table.eval_angles) and of docs/FORMAT.md,
 // which it follows to the letter: it opens a single-part scanline OpenEXR file, checks every
-// rule of FORMAT.md §10 with the same messages, unfolds folded axes (§8), and looks values up
+// rule of FORMAT.md §10 with the same messages (its JSON rule of §5 byte for byte, the offset
+// table before any allocation), reads the pixels a block of rows at a time straight into the
+// unfolded table (§8; peak memory: the table plus one block, R48), and looks values up
 // multilinearly in the axes' own samples, clamping outside them (§9), in double precision.
 //
 // Needs OpenEXR's C++ library (3.x; Debian: libopenexr-dev) and nlohmann's JSON header
