@@ -1,4 +1,4 @@
-"""The C++ loader (loaders/cpp/fibertab.hpp) against the Python one: the same lookups to float
+"""The C++ loader (fibertab/loaders/cpp/fibertab.hpp) against the Python one: the same lookups to float
 precision, the same refusals of FORMAT.md §10 with the same messages.
 
 The loader is compiled here with g++ and ``pkg-config OpenEXR`` (Debian: libopenexr-dev,
@@ -22,8 +22,11 @@ from fibertab.models.base import SQRT3
 from fibertab.tabulate import make_spec, tabulate
 from format_cases import CASES, FORMAT_MD, HOSTILE, Source, expected, refusals
 
+#: every test here needs the loader compiled with g++ (about 10 s on 2 cores)
+pytestmark = pytest.mark.slow
+
 ROOT = FORMAT_MD.parents[1]
-HEADER = ROOT / "loaders" / "cpp" / "fibertab.hpp"
+HEADER = ROOT / "fibertab" / "loaders" / "cpp" / "fibertab.hpp"
 HP = 0.5 * np.pi
 
 
@@ -192,7 +195,7 @@ def test_hostile_files_get_the_python_loaders_refusal(name, probe, source, tmp_p
 
 
 def test_example_program_builds_and_runs(tables, tmp_path):
-    exe = _compile(ROOT / "loaders" / "cpp" / "example.cpp", tmp_path / "example")
+    exe = _compile(ROOT / "fibertab" / "loaders" / "cpp" / "example.cpp", tmp_path / "example")
     proc = subprocess.run([str(exe), str(tables["5d"]), "25", "40", "-20", "-5", "0.8"], capture_output=True,
                           text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from fibertab.frame import direction
-from fibertab.loaders.shading import hat_weights, sample_linear
+from fibertab.loaders.sampling import sample_linear
+from fibertab.loaders.shading import hat_weights
 from fibertab.loaders.table import from_tabulated, load
 from fibertab.tabulate import make_spec, tabulate
 
@@ -151,7 +152,8 @@ def test_hat_weights_integrate_the_interpolant_exactly():
     x = np.linspace(-np.pi / 2, np.pi / 2, 400001)
     interp = np.interp(x, s, g)  # np.interp clamps outside, like the loaders
     for p in (0, 1, 2):
-        want = np.trapezoid(interp * np.cos(x) ** p, x)
+        y = interp * np.cos(x) ** p
+        want = 0.5 * np.sum((y[1:] + y[:-1]) * np.diff(x))  # the trapezoid rule (np.trapezoid is NumPy ≥ 2)
         assert hat_weights(s, p) @ g == pytest.approx(want, rel=1e-8)
 
 
@@ -243,7 +245,7 @@ def test_samples_follow_the_lobe(intensity, rng, mode):
 
 def _cosine_angles(rng, n):
     from fibertab.frame import angles
-    from fibertab.loaders.shading import square_to_cosine_hemisphere
+    from fibertab.loaders.sampling import square_to_cosine_hemisphere
 
     return angles(square_to_cosine_hemisphere(rng.random(n), rng.random(n)))
 
