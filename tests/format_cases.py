@@ -492,6 +492,7 @@ HOSTILE: dict[str, tuple[Callable[[Source, Path], Path], str, str | None]] = {
     "pxr24": (_compression("pxr24"), "CorruptFileError", _R53 % "pxr24"),
     "dwaa": (_compression("dwaa"), "CorruptFileError", _R53 % "dwaa"),
     "dwab": (_compression("dwab"), "CorruptFileError", _R53 % "dwab"),
+    "zstd": (_compression("zstd"), "CorruptFileError", _R53 % "zstd"),  # lossless, but OpenEXR < 3.4 cannot read it
     "cut_in_half": (_cut(lambda d: len(d) // 2), "CorruptFileError", None),
     "cut_in_offset_table": (_cut(lambda d: _header_end(d) + 12), "CorruptFileError",
                             "'{path}': its pixels cannot be read (truncated or damaged): the file ends at byte {size}, "

@@ -239,7 +239,7 @@ def stream_table(path: str | os.PathLike[str], spec: Any, device: str, *, overwr
 
 #: EXR compression codes (the header's ``compression`` byte) by name, as FORMAT.md §3 names them
 COMPRESSION_NAMES = {0: "none", 1: "rle", 2: "zips", 3: "zip", 4: "piz", 5: "pxr24", 6: "b44", 7: "b44a",
-                     8: "dwaa", 9: "dwab"}
+                     8: "dwaa", 9: "dwab", 10: "htj2k256", 11: "htj2k32", 12: "lj2k", 13: "zstd"}
 #: the lossless compressions a table may use (FORMAT.md §3), and the scanlines per chunk of each
 LOSSLESS = {0: 1, 1: 1, 2: 1, 3: 16, 4: 32}
 #: the bits of the EXR version field that mark a tiled, a deep or a multi-part file

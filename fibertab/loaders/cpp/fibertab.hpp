@@ -657,8 +657,8 @@ inline const char* type_name(Imf::PixelType t) {
 // --- where the pixels lie, from the file's own bytes (FORMAT.md §3; R49, R53) -------------------
 
 inline constexpr int LOSSLESS_LINES[5] = {1, 1, 1, 16, 32};  // none, rle, zips, zip, piz: scanlines per chunk
-inline const char* const COMPRESSION_NAMES[10] = {"none", "rle", "zips", "zip", "piz", "pxr24", "b44", "b44a",
-                                                   "dwaa", "dwab"};
+inline const char* const COMPRESSION_NAMES[14] = {"none", "rle", "zips", "zip", "piz", "pxr24", "b44", "b44a",
+                                                   "dwaa", "dwab", "htj2k256", "htj2k32", "lj2k", "zstd"};
 
 struct RawLayout {
     int compression = 0;
@@ -797,7 +797,7 @@ public:
         if (raw && raw->compression > 4)
             throw Error("CorruptFileError",
                         q + ": its pixels are " +
-                            (raw->compression < 10 ? std::string(COMPRESSION_NAMES[raw->compression])
+                            (raw->compression < 14 ? std::string(COMPRESSION_NAMES[raw->compression])
                                                    : "code " + std::to_string(raw->compression)) +
                             "-compressed; a table uses a lossless compression (none, rle, zips, zip or piz)");
         std::unique_ptr<Imf::MultiPartInputFile> file;
