@@ -298,13 +298,16 @@ def raw_layout(path: str | os.PathLike[str]) -> RawLayout | None:
             size = int.from_bytes(raw, "little", signed=True)
             if size < 0:
                 return None
+            value = fh.read(size) if name in (b"compression", b"dataWindow", b"channels") else None
+            if value is not None and len(value) < size:
+                return None  # the file ends inside the header
             if name == b"compression" and kind == b"compression" and size == 1:
-                compression = fh.read(1)[0] if size == 1 else None
+                compression = value[0]
             elif name == b"dataWindow" and kind == b"box2i" and size == 16:
-                window = struct.unpack("<4i", fh.read(16))
+                window = struct.unpack("<4i", value)
             elif name == b"channels" and kind == b"chlist":
-                types = _chlist(fh.read(size))
-            else:
+                types = _chlist(value)
+            elif value is None:
                 fh.seek(size, os.SEEK_CUR)
         end = fh.tell()
         total = os.fstat(fh.fileno()).st_size
