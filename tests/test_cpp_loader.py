@@ -194,6 +194,37 @@ def test_hostile_files_get_the_python_loaders_refusal(name, probe, source, tmp_p
         assert cpp == expected(message, path)
 
 
+def test_damaged_documents_get_the_same_answer(probe, source, tmp_path):
+    """1 to 3 bytes of the JSON document replaced (by NUL, quotes, backslashes, brackets, digits,
+    UTF-8 lead bytes or anything), 150 times: the C++ loader loads what Python loads and refuses
+    the rest with exactly Python's kind and message."""
+    import struct
+
+    data = source.path.read_bytes()
+    tag = b"fibertab\0string\0"
+    at = data.index(tag) + len(tag)
+    start = at + 4
+    end = start + struct.unpack("<i", data[at:at + 4])[0]
+    rng = np.random.default_rng(20)
+    picks = [0, 0x22, 0x5C, 0x7B, 0x7D, 0x5B, 0x2C, 0x3A, 0x31, 0x2E, 0x65, 0x2D, 0x75, 0xC3, 0xED, 0xFF]
+    path = tmp_path / "damaged.exr"
+    outcomes = set()
+    for _ in range(150):
+        raw = bytearray(data)
+        for _ in range(int(rng.integers(1, 4))):
+            raw[int(rng.integers(start, end))] = int(rng.choice(picks)) if rng.random() < 0.8 else int(rng.integers(256))
+        path.write_bytes(bytes(raw))
+        try:
+            fibertab.load(path)
+            want = "ok"
+        except errors.TableFileError as exc:
+            want = f"{type(exc).__name__}\t{exc}"
+        proc = subprocess.run([str(probe), "check", str(path)], capture_output=True, timeout=60)
+        assert proc.stdout.decode("utf-8").strip() == want
+        outcomes.add(want.split("(")[0] if want != "ok" else "ok")
+    assert len(outcomes) > 5  # the damage reaches many different rules
+
+
 def test_example_program_builds_and_runs(tables, tmp_path):
     exe = _compile(ROOT / "fibertab" / "loaders" / "cpp" / "example.cpp", tmp_path / "example")
     proc = subprocess.run([str(exe), str(tables["5d"]), "25", "40", "-20", "-5", "0.8"], capture_output=True,
