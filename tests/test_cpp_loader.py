@@ -20,7 +20,7 @@ from fibertab.io import exrio
 from fibertab.frame import direction
 from fibertab.models.base import SQRT3
 from fibertab.tabulate import make_spec, tabulate
-from format_cases import CASES, FORMAT_MD, Source, refusals
+from format_cases import CASES, FORMAT_MD, HOSTILE, Source, expected, refusals
 
 #: every test here needs the loader compiled with g++ (about 10 s on 2 cores)
 pytestmark = pytest.mark.slow
@@ -172,8 +172,57 @@ def test_refuses_what_the_python_loader_refuses(rid, probe, source, tmp_path):
     assert kind == row.error == type(info.value).__name__
     assert row.pattern(path).match(message), f"{rid}: {message}"
     # the message itself, up to the library's own words for a reason ({reason} rows)
-    if "{reason}" not in row.message and rid not in ("R13",):
+    if "{reason}" not in row.message or rid in ("R13",):  # R13's reasons are FORMAT.md §5's, not a library's
         assert message == str(info.value)
+
+
+@pytest.mark.parametrize("name", list(HOSTILE))
+def test_hostile_files_get_the_python_loaders_refusal(name, probe, source, tmp_path):
+    """Issue 20's hostile files: the C++ loader refuses each with the Python loader's kind and
+    exactly its message (JSON faults with FORMAT.md §5's reasons and byte offsets, values shown
+    as Python shows them, truncations found in the offset table)."""
+    build, error, message = HOSTILE[name]
+    path = build(source, tmp_path)
+    with pytest.raises(errors.TableFileError) as info:
+        fibertab.load(path)
+    rc, out = _check(probe, path)
+    assert rc == 3, out
+    kind, cpp = out.split("\t", 1)
+    assert kind == error == type(info.value).__name__
+    assert cpp == str(info.value)
+    if message is not None:
+        assert cpp == expected(message, path)
+
+
+def test_damaged_documents_get_the_same_answer(probe, source, tmp_path):
+    """1 to 3 bytes of the JSON document replaced (by NUL, quotes, backslashes, brackets, digits,
+    UTF-8 lead bytes or anything), 150 times: the C++ loader loads what Python loads and refuses
+    the rest with exactly Python's kind and message."""
+    import struct
+
+    data = source.path.read_bytes()
+    tag = b"fibertab\0string\0"
+    at = data.index(tag) + len(tag)
+    start = at + 4
+    end = start + struct.unpack("<i", data[at:at + 4])[0]
+    rng = np.random.default_rng(20)
+    picks = [0, 0x22, 0x5C, 0x7B, 0x7D, 0x5B, 0x2C, 0x3A, 0x31, 0x2E, 0x65, 0x2D, 0x75, 0xC3, 0xED, 0xFF]
+    path = tmp_path / "damaged.exr"
+    outcomes = set()
+    for _ in range(150):
+        raw = bytearray(data)
+        for _ in range(int(rng.integers(1, 4))):
+            raw[int(rng.integers(start, end))] = int(rng.choice(picks)) if rng.random() < 0.8 else int(rng.integers(256))
+        path.write_bytes(bytes(raw))
+        try:
+            fibertab.load(path)
+            want = "ok"
+        except errors.TableFileError as exc:
+            want = f"{type(exc).__name__}\t{exc}"
+        proc = subprocess.run([str(probe), "check", str(path)], capture_output=True, timeout=60)
+        assert proc.stdout.decode("utf-8").strip() == want
+        outcomes.add(want.split("(")[0] if want != "ok" else "ok")
+    assert len(outcomes) > 5  # the damage reaches many different rules
 
 
 def test_example_program_builds_and_runs(tables, tmp_path):
