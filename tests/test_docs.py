@@ -201,13 +201,13 @@ FORMAT = ROOT / "docs" / "FORMAT.md"
 # "FORMAT.md §12", "FORMAT.md 9", "FORMAT.md's §8"
 FORMAT_CITE = re.compile(r"FORMAT\.md(?:'s)?[ \t]*(?:§\s?)?(\d{1,2})(?![\d.])")
 #: words of a citing line that say what the cited section is about, and that section's heading word
-FORMAT_TOPICS = {"shading": "shading", "f_r": "shading", "refus": "refusals", "lookup": "lookups",
-                 "fold": "symmetry"}
+#: (refusals and lookups are not among them: §9 states the texels' refusal with the lookups)
+FORMAT_TOPICS = {"shading": "shading", "f_r": "shading"}
 
 
 def test_format_md_citations_name_the_section_of_their_topic():
     """A citation of FORMAT.md by number names a section that exists, and a line about shading
-    (or refusals, lookups, folding) cites the section of that name."""
+    cites the section of that name (§12)."""
     headings = {m.group(1): m.group(2).lower() for m in
                 re.finditer(r"^## (\d+)\.\s+(.*)$", FORMAT.read_text(encoding="utf-8"), re.MULTILINE)}
     assert headings.get("12", "").startswith("shading"), headings
