@@ -573,6 +573,10 @@ def test_traverse_lists_the_colours_height_and_rotation(scalar, small_table_path
     ds = load(small_table_path).eval(L[None] / np.linalg.norm(L), V[None] / np.linalg.norm(V), 0.7)
     got = _eval(bsdf, L / np.linalg.norm(L), V / np.linalg.norm(V))
     assert got[1] < np.array(KD)[1] * ds[0, 0] / np.pi * 1.5  # the specular is gone
+    # new topology texels meet the load's check (FORMAT.md §9)
+    params["topology.value"] = 1.5
+    with pytest.raises(Exception, match=r"topology-map texels b must lie in \[0, 1\]"):
+        params.update()
 
 
 TRAVERSE = """
