@@ -295,6 +295,8 @@ def test_outputs_the_file_system_refuses_exit_1_in_every_command(run, tmp_path):
         (["plot", "--model", "banks1994", "-o", tmp_path / "dir.png"], "it is a folder"),
         (["plot", "--model", "banks1994", "-o", tmp_path / "no" / "x.png"], "does not exist"),
         (["sweep", "-p", "exponent=1", "-o", tmp_path / "file"], "it is a file, not a folder"),
+        (["render", "-o", tmp_path / "f.png", "--save-tables", tmp_path / "no"], "does not exist"),
+        (["render", "-o", tmp_path / "f.png", "--save-tables", tmp_path / "file"], "is a file, not a folder"),
     ]
     for args, message in cases:
         r = run(*args)

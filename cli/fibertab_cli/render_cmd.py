@@ -83,7 +83,7 @@ def _size(text: str) -> tuple[int, int]:
               help="Samples per angle axis of the tables exported in memory.")
 @click.option("--heights", type=click.IntRange(2, 257), default=9, show_default=True,
               help="Samples of H of the hast2006 table exported in memory.")
-@click.option("--save-tables", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
+@click.option("--save-tables", type=click.Path(path_type=Path), metavar="DIR",
               help="Also write the tables exported in memory to DIR/<model>.exr.")
 @click.option("--direct", type=click.Choice(["opencl", "numpy"]), is_flag=False, flag_value="opencl",
               default=None, help="Shade from the models themselves (OpenCL kernel, or the slow NumPy reference) "
@@ -141,8 +141,9 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
         given = rd.check_tables([load(p) for p in table_paths])
         exponent = _exponent(exponent, given)
         missing = [m for m in rd.MODELS_NEEDED if m not in given]
-        if save_tables is not None and not save_tables.is_dir():
-            raise ParameterError(f"--save-tables: the folder '{save_tables}' does not exist")
+        if save_tables is not None and not save_tables.is_dir():  # the file system's state: exit 1
+            raise FibertabError(f"--save-tables: '{save_tables}' is a file, not a folder" if save_tables.exists()
+                                else f"--save-tables: the folder '{save_tables}' does not exist")
     except FibertabError as exc:
         raise _fail(exc) from None
     check_output(output, force, "-o", suffixes=(".png",), what="the figure", any_suffix=any_suffix)
