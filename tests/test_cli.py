@@ -283,7 +283,8 @@ def test_a_count_is_never_read_as_the_default(run, tmp_path):
 
 def test_outputs_the_file_system_refuses_exit_1_in_every_command(run, tmp_path):
     """A missing output folder and a folder where the file goes are both what the file system
-    holds: exit 1, one line, in export, render and plot alike; sweep's -o naming a file too."""
+    holds: exit 1, one line, in export, render and plot alike; sweep's -o naming a file too; and
+    so are a missing input and a folder given as one, in every command that reads a file."""
     (tmp_path / "dir.exr").mkdir()
     (tmp_path / "dir.png").mkdir()
     (tmp_path / "file").write_text("")
@@ -297,6 +298,20 @@ def test_outputs_the_file_system_refuses_exit_1_in_every_command(run, tmp_path):
         (["sweep", "-p", "exponent=1", "-o", tmp_path / "file"], "it is a file, not a folder"),
         (["render", "-o", tmp_path / "f.png", "--save-tables", tmp_path / "no"], "does not exist"),
         (["render", "-o", tmp_path / "f.png", "--save-tables", tmp_path / "file"], "is a file, not a folder"),
+    ]
+    # and the inputs: a missing file, or a folder where the file should be
+    (tmp_path / "dir.toml").mkdir()
+    cases += [
+        (["info", tmp_path / "no.exr"], "does not exist"), (["info", tmp_path / "dir.exr"], "is a folder"),
+        (["validate", tmp_path / "no.exr"], "does not exist"), (["validate", tmp_path / "dir.exr"], "is a folder"),
+        (["plot", tmp_path / "no.exr", "-o", tmp_path / "p.png"], "does not exist"),
+        (["plot", tmp_path / "dir.exr", "-o", tmp_path / "p.png"], "is a folder"),
+        (["render", "-o", tmp_path / "f.png", "-t", tmp_path / "no.exr"], "does not exist"),
+        (["render", "-o", tmp_path / "f.png", "-t", tmp_path / "dir.exr"], "is a folder"),
+        (["render", "-o", tmp_path / "f.png", "--map", tmp_path / "no.png"], "does not exist"),
+        (["render", "-o", tmp_path / "f.png", "--map", tmp_path / "dir.png"], "is a folder"),
+        (["sweep", tmp_path / "no.toml", "-o", tmp_path / "o"], "does not exist"),
+        (["sweep", tmp_path / "dir.toml", "-o", tmp_path / "o"], "is a folder"),
     ]
     for args, message in cases:
         r = run(*args)

@@ -121,7 +121,7 @@ def test_map_image_and_topology_change_only_their_rows(run, tmp_path):
     (["--diffuse", "1,-1,0"], 2, "diffuse"),
     (["--map-repeat", "1.5,1"], 2, "whole numbers"),
     (["--map-seed", "3", "--map", "{png}"], 2, "--map-seed"),
-    (["--map", "{missing}"], 2, "does not exist"),
+    (["--map", "{missing}"], 1, "does not exist"),
     (["--map", "{bad}"], 1, "not an image"),
     (["-n", "30", "-t", "{table}"], 2, "differs from the given table"),
     (["-t", "{flat}"], 2, "4-D hast2006"),

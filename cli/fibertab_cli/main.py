@@ -51,8 +51,8 @@ def cli() -> None:
     --phi-e-samples (theta_l_samples … in a sweep plan): theta-l alone is always an angle.
     Errors are one line. Usage errors (what the command line says: an unknown option, a bad
     value, an output name with another format's suffix) exit with 2; everything else, what the
-    file system holds included (a missing folder, a folder where a file goes, an existing file),
-    with 1.
+    file system holds included (a missing file or folder, a folder where a file goes, an existing
+    output), with 1.
     """
 
 

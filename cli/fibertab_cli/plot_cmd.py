@@ -46,7 +46,7 @@ def _has_display() -> bool:
 
 
 @click.command("plot", context_settings=CONTEXT)
-@click.argument("file", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("file", required=False, type=click.Path(path_type=Path))
 @click.option("-m", "--model", metavar="MODEL",
               help="Overlay this model, evaluated directly, as a wireframe; without FILE, plot it alone.  "
                    "[default: the model named in the table]")

@@ -69,13 +69,13 @@ def _size(text: str) -> tuple[int, int]:
                    "below white.")
 @click.option("--topology", type=click.Choice(["geometric", "linear"]), default=_DEFAULTS.topology, show_default=True,
               help="H_math on the torus: geometric (cos β = 2^k c, MODEL.md §6.2) or linear (β = 60°·s).")
-@click.option("--map", "map_image", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="IMAGE",
+@click.option("--map", "map_image", type=click.Path(path_type=Path), metavar="IMAGE",
               help="A greyscale topology map (texel b in [0, 1] → H + 0.5 b − 0.25, clamped to [0, √3]); "
                    "x runs around the ring, y along the fibres.  [default: the built-in fibrous map]")
 @click.option("--map-seed", type=click.IntRange(0), help="Seed of the built-in map.  [default: 2006]")
 @click.option("--map-repeat", default=_triple(_DEFAULTS.map_repeat), show_default=True, metavar="U,V",
               help="Map tiles around the ring and around the tube.")
-@click.option("-t", "--table", "table_paths", multiple=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
+@click.option("-t", "--table", "table_paths", multiple=True, type=click.Path(path_type=Path),
               metavar="FILE",
               help="A table to shade with (banks1994, poulin1990 or 5-D hast2006, by its header); "
                    "the models not given are exported in memory.")

@@ -117,7 +117,7 @@ def _what_is_kept(sw: Any, output: Path) -> str:
 
 
 @click.command("sweep", context_settings=CONTEXT)
-@click.argument("plan", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("plan", required=False, type=click.Path(path_type=Path))
 @click.option("-o", "--output", required=True, type=click.Path(path_type=Path), metavar="FOLDER",
               help="The folder of the tables and of manifest.jsonl (created if missing).")
 @click.option("-p", "--param", "params", multiple=True, metavar="NAME=V1,V2,...",

@@ -12,7 +12,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from fibertab.errors import FibertabError, PlanError
+from fibertab.errors import FibertabError, PlanError, SweepError
 from fibertab.tabulate import settings as _settings
 
 
@@ -86,12 +86,17 @@ def _toml_loads(text: str, where: str) -> dict[str, Any]:
 def read_plan(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The TOML document of a plan file."""
     path = Path(path)
+    # what the file system holds is a SweepError (the command line's exit 1); what the plan says, a PlanError (2)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise PlanError(f"the plan '{path}' does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PlanError(f"cannot read the plan '{path}': {exc}") from None
+        raise SweepError(f"the plan '{path}' does not exist") from None
+    except IsADirectoryError:
+        raise SweepError(f"the plan '{path}' is a folder, not a TOML file") from None
+    except OSError as exc:
+        raise SweepError(f"cannot read the plan '{path}': {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise PlanError(f"the plan '{path}' is not UTF-8 text: {exc}") from None
     return _toml_loads(text, f"the plan '{path}'")
 
 
