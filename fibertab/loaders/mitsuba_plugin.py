@@ -1,7 +1,7 @@
 """A Mitsuba 3 BSDF that shades with a fibertab table: the plugin ``fibertab``.
 
 >>> import mitsuba as mi
->>> mi.set_variant("scalar_rgb")                      # or llvm_ad_rgb, cuda_ad_rgb  # doctest: +SKIP
+>>> mi.set_variant("scalar_rgb")                      # any variant: mono, RGB, spectral, polarised  # doctest: +SKIP
 >>> import fibertab.loaders.mitsuba_plugin
 >>> fibertab.loaders.mitsuba_plugin.register()                                              # doctest: +SKIP
 >>> bsdf = mi.load_dict({"type": "fibertab", "filename": "silk.exr", "height": 0.8,
@@ -32,6 +32,15 @@ Properties:
   (cosine sampling only, for comparisons).
 * ``conserve_energy`` (false): shade with :meth:`fibertab.loaders.table.Table.energy_conserving`, so that
   k_d + k_s ≤ 1 keeps every albedo ≤ 1; by default the poster's unnormalised lobe.
+
+Variants: the colours are the variant's own spectrum, as in Mitsuba's own BSDFs (an RGB colour
+upsampled in spectral variants, its luminance in mono ones); a polarised variant gets the
+depolariser, as Mitsuba's ``diffuse`` does; the sampler mixes its lobes by the colours' means.
+``mi.traverse`` lists ``diffuse_reflectance``, ``specular_reflectance``, ``topology``,
+``height`` and ``rotation`` (the numbers are Dr.Jit values in JIT variants, differentiable
+through the lookup; read-only in scalar variants); an update checks them as loading does.
+Errors while a scene loads: Mitsuba shows the message on the last line, after the Python stack
+that nanobind appends to any error a Python plugin raises (a one-line error needs a C++ plugin).
 
 Shading (docs/FORMAT.md §12): ``eval`` returns f_r·cos θ_o with L = ``wo`` (towards the light) and
 V = ``si.wi`` in radiance transport,
