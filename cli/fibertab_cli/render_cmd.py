@@ -11,7 +11,8 @@ import click
 
 from fibertab.errors import FibertabError, ParameterError
 from fibertab.figures.render import DEFAULT_LIGHTS, Settings
-from fibertab_cli.common import CONTEXT, Phases, check_output, check_size, fail, require
+from fibertab.tabulate.settings import shape_label
+from fibertab_cli.common import CONTEXT, Phases, any_suffix_option, check_output, check_size, fail, plural, require
 #: the library's defaults, shown in the help (fibertab.figures.render holds no heavy imports)
 _DEFAULTS = Settings()
 
@@ -43,9 +44,9 @@ def _size(text: str) -> tuple[int, int]:
 
 
 @click.command("render", context_settings=CONTEXT)
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+@click.option("-o", "--output", required=True, type=click.Path(path_type=Path), metavar="FILE",
               help="The labelled figure, a PNG file.")
-@click.option("--exr", "exr_path", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
+@click.option("--exr", "exr_path", type=click.Path(path_type=Path), metavar="FILE",
               help="Also write the linear image of the rows of shading (R, G, B float32, no labels) to FILE.")
 @click.option("--panel-size", "size", default=f"{_DEFAULTS.width}x{_DEFAULTS.height}", show_default=True,
               metavar="WxH", help="Size of each of the panels in pixels.")
@@ -68,13 +69,13 @@ def _size(text: str) -> tuple[int, int]:
                    "below white.")
 @click.option("--topology", type=click.Choice(["geometric", "linear"]), default=_DEFAULTS.topology, show_default=True,
               help="H_math on the torus: geometric (cos β = 2^k c, MODEL.md §6.2) or linear (β = 60°·s).")
-@click.option("--map", "map_image", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="IMAGE",
+@click.option("--map", "map_image", type=click.Path(path_type=Path), metavar="IMAGE",
               help="A greyscale topology map (texel b in [0, 1] → H + 0.5 b − 0.25, clamped to [0, √3]); "
                    "x runs around the ring, y along the fibres.  [default: the built-in fibrous map]")
 @click.option("--map-seed", type=click.IntRange(0), help="Seed of the built-in map.  [default: 2006]")
 @click.option("--map-repeat", default=_triple(_DEFAULTS.map_repeat), show_default=True, metavar="U,V",
               help="Map tiles around the ring and around the tube.")
-@click.option("-t", "--table", "table_paths", multiple=True, type=click.Path(exists=True, dir_okay=False, path_type=Path),
+@click.option("-t", "--table", "table_paths", multiple=True, type=click.Path(path_type=Path),
               metavar="FILE",
               help="A table to shade with (banks1994, poulin1990 or 5-D hast2006, by its header); "
                    "the models not given are exported in memory.")
@@ -82,20 +83,22 @@ def _size(text: str) -> tuple[int, int]:
               help="Samples per angle axis of the tables exported in memory.")
 @click.option("--heights", type=click.IntRange(2, 257), default=9, show_default=True,
               help="Samples of H of the hast2006 table exported in memory.")
-@click.option("--save-tables", type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
+@click.option("--save-tables", type=click.Path(path_type=Path), metavar="DIR",
               help="Also write the tables exported in memory to DIR/<model>.exr.")
 @click.option("--direct", type=click.Choice(["opencl", "numpy"]), is_flag=False, flag_value="opencl",
               default=None, help="Shade from the models themselves (OpenCL kernel, or the slow NumPy reference) "
                                  "instead of the tables, and report how the two renders differ.")
 @click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name.  [default: PoCL]")
 @click.option("-f", "--force", is_flag=True, help="Overwrite existing output files.")
+@any_suffix_option
 @click.option("--force-size", is_flag=True, help="Render even if the work needs more memory than is available.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bars.")
 def command(output: Path, exr_path: Path | None, size: str, samples: int, elevation: float,
            lights: tuple[str, ...], exponent: float | None, diffuse: str, specular: str, ambient: float,
            exposure: str, topology: str, map_image: Path | None, map_seed: int | None, map_repeat: str,
            table_paths: tuple[Path, ...], resolution: int, heights: int, save_tables: Path | None,
-           direct: str | None, device: str | None, force: bool, force_size: bool, quiet: bool) -> None:
+           direct: str | None, device: str | None, force: bool, any_suffix: bool, force_size: bool,
+           quiet: bool) -> None:
     """Render the poster's comparison: a fibre-wound torus shaded four ways under each light.
 
     Rows, top to bottom: Banks' fast method, Poulin–Fournier, Hast's varying topology, and
@@ -138,17 +141,18 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
         given = rd.check_tables([load(p) for p in table_paths])
         exponent = _exponent(exponent, given)
         missing = [m for m in rd.MODELS_NEEDED if m not in given]
-        if save_tables is not None and not save_tables.is_dir():
-            raise ParameterError(f"--save-tables: the folder '{save_tables}' does not exist")
+        if save_tables is not None and not save_tables.is_dir():  # the file system's state: exit 1
+            raise FibertabError(f"--save-tables: '{save_tables}' is a file, not a folder" if save_tables.exists()
+                                else f"--save-tables: the folder '{save_tables}' does not exist")
     except FibertabError as exc:
         raise _fail(exc) from None
-    check_output(output, force, "-o", suffixes=(".png",), what="the figure")
+    check_output(output, force, "-o", suffixes=(".png",), what="the figure", any_suffix=any_suffix)
     if exr_path is not None:
-        check_output(exr_path, force, "--exr", suffixes=(".exr",), what="the linear image")
+        check_output(exr_path, force, "--exr", suffixes=(".exr",), what="the linear image", any_suffix=any_suffix)
     for m in missing if save_tables is not None else ():
         check_output(save_tables / f"{m}.exr", force, "--save-tables")
     check_size(render_memory(settings, resolution, heights, missing, direct is not None),
-               f"this render (tables of {resolution} samples per angle, {len(settings.lights)} light(s) of "
+               f"this render (tables of {resolution} samples per angle, {plural(len(settings.lights), 'light')} of "
                f"{settings.width}x{settings.height} pixels x {settings.samples}^2 rays)",
                "try a smaller --resolution, --heights, --panel-size or --rays", force_size)
     try:
@@ -171,8 +175,7 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
             phases.close()
             for m, tab in tabs.items():
                 tables[m] = from_tabulated(tab)
-                shape = "x".join(str(a.count) for a in tables[m].axes)
-                sources[m] = f"exported in memory, {shape}" + (" (folded: a quarter computed)" if tab.spec.folded else "")
+                sources[m] = f"exported in memory, {shape_label(tab.spec)}"
                 if save_tables is not None:
                     path = exrio.write_table(save_tables / f"{m}.exr", tab, overwrite=force)
                     sources[m] += f", saved to {path}"

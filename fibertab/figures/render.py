@@ -12,9 +12,9 @@ under two lighting conditions. This module renders that grid from fibertab's own
   :class:`TableShader` looks them up in a :class:`~fibertab.loaders.table.Table` through
   :meth:`~fibertab.loaders.table.Table.eval`, the path a user's renderer takes, and
   :class:`DirectShader` evaluates the model itself (its OpenCL kernel or the NumPy reference);
-* :func:`render` shades every panel: radiance = E·(k_d I_d + k_s I_s) + ambient·k_d per
-  colour channel (MODEL.md §7: the intensities already hold the cosine), averaged over each
-  pixel's rays;
+* :func:`render` shades every panel: radiance = E·(k_d/π I_d + k_s I_s) + ambient·k_d per
+  colour channel (:data:`RADIANCE`; docs/FORMAT.md §12, k_d the fibres' albedo; the intensities
+  already hold the cosine, MODEL.md §7), averaged over each pixel's rays;
 * :func:`fibertab.figures.figure.figure` lays the panels out at one exposure for every row (the brightest pixel just
   below white), then the difference rows (:data:`DIFFERENCES`: varying topology minus
   Poulin–Fournier, map minus no map) in diverging false colours with their scales, with the
@@ -52,14 +52,15 @@ from fibertab.frame import angles, tbn_from_tangent_normal, to_fibre_frame
 from fibertab.models import get_model
 from fibertab.models.base import Params
 from fibertab.loaders.shading import shade
-from fibertab.topology import TORUS_MAPPINGS, effective_height, torus_height
+from fibertab.topology import TORUS_MAPPINGS, check_texels, effective_height, torus_height
 from fibertab.figures.torus import Camera, Hits, Torus
 from fibertab.tabulate.bounds import error_table, interpolation_error
+from fibertab.tabulate.settings import shape_label
 
 __all__ = [
     "ROWS", "MODELS_NEEDED", "DEFAULT_LIGHTS", "Row", "Settings", "Scene", "Shader", "TableShader",
     "DirectShader", "Render", "RowDifference", "export_tables", "check_tables", "render", "compare",
-    "error_bound", "row_notes", "exr_attributes",
+    "error_bound", "row_notes", "exr_attributes", "RADIANCE",
 ]
 
 Array = NDArray[np.float64]
@@ -86,6 +87,10 @@ ROWS: tuple[Row, ...] = (
 )
 #: the tables the figure needs, one per model
 MODELS_NEEDED: tuple[str, ...] = ("banks1994", "poulin1990", "hast2006")
+
+#: what every pixel of a render is, as the module docstring and every ``--exr`` header say it:
+#: the one shading convention (fibertab.loaders.shading.shade, docs/FORMAT.md §12) times the light
+RADIANCE = "E (k_d/π I_d + k_s I_s) + ambient k_d"
 
 #: light directions in view space (x right, y up, z towards the viewer): upper left front, and
 #: low from the right, so that the highlight crosses the inner side where the topology climbs
@@ -167,10 +172,9 @@ class Scene:
         self.hits: Hits = settings.camera.cast(self.torus)
         #: the topology map's texels, [rows along the fibres, columns across them]
         self.map = fibrous_map() if topology_map is None else np.asarray(topology_map, dtype=np.float64)
-        if self.map.ndim != 2 or self.map.size < 4 or np.any(~np.isfinite(self.map)):
-            raise ParameterError("a topology map is a finite 2-D array of texels in [0, 1]")
-        if self.map.min() < 0.0 or self.map.max() > 1.0:
-            raise ParameterError("topology-map texels must lie in [0, 1] (MODEL.md §6.1)")
+        if self.map.ndim != 2 or self.map.size < 4:
+            raise ParameterError("a topology map is a 2-D array of texels in [0, 1]")
+        check_texels(self.map)  # FORMAT.md §9: NaN or outside [0, 1] is refused, not clamped
 
     @property
     def camera(self) -> Camera:
@@ -305,7 +309,7 @@ def export_tables(
     for name in models:
         spec = make_spec(name, {"exponent": exponent}, theta_l=resolution, phi_l=resolution,
                          theta_v=resolution, phi_e=resolution, heights=heights, fold=resolution % 2 == 0)
-        label = f"{name} {'x'.join(str(a.count) for a in spec.axes)}"
+        label = f"{name} {shape_label(spec)}"
         out[name] = tabulate(spec, rt, progress=progress(label, spec.cells) if progress else None)
     return out
 
@@ -372,7 +376,7 @@ def render(scene: Scene, shaders: Mapping[str, Shader], rows: Sequence[Row] = RO
                 values[sl] = shader(light[sl], view[sl], H[sl])
                 if progress is not None:
                     progress(min(chunk, hits.count - a))
-            # radiance = E (k_d/π I_d + k_s I_s) + ambient k_d  (fibertab.loaders.shading.shade, FORMAT.md §12)
+            # RADIANCE: E (k_d/π I_d + k_s I_s) + ambient k_d  (fibertab.loaders.shading.shade, FORMAT.md §12)
             rgb = s.light_intensity * shade(values[:, :1], values[:, 1:], kd, ks) + s.ambient * kd
             image[i, j] = hits.resolve(rgb, s.background)
     return Render(s, tuple(rows), image, scene)
@@ -461,7 +465,7 @@ def exr_attributes(result: Render, sources: Mapping[str, str], extra: Mapping[st
         "what": "fibertab render: a fibre-wound torus shaded four ways (A. Hast, Topology maps, Figures 6/7)",
         "layout": {"rows": [r.key for r in result.rows], "columns": [f"light {j + 1}" for j in range(nc)],
                    "panel": [w, h], "gap": 0},
-        "radiance": "E (k_d I_d + k_s I_s) + ambient k_d, linear, per pixel averaged over samples^2 rays",
+        "radiance": f"{RADIANCE}, linear, per pixel averaged over samples^2 rays",
         "settings": result.settings.as_dict(),
         "sources": dict(sources),
         **dict(extra or {}),

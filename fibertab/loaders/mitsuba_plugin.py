@@ -1,7 +1,7 @@
 """A Mitsuba 3 BSDF that shades with a fibertab table: the plugin ``fibertab``.
 
 >>> import mitsuba as mi
->>> mi.set_variant("scalar_rgb")                      # or llvm_ad_rgb, cuda_ad_rgb  # doctest: +SKIP
+>>> mi.set_variant("scalar_rgb")                      # any variant: mono, RGB, spectral, polarised  # doctest: +SKIP
 >>> import fibertab.loaders.mitsuba_plugin
 >>> fibertab.loaders.mitsuba_plugin.register()                                              # doctest: +SKIP
 >>> bsdf = mi.load_dict({"type": "fibertab", "filename": "silk.exr", "height": 0.8,
@@ -18,6 +18,9 @@ Properties:
   ``specular_reflectance`` k_s: colours or textures (0.5 and 0.5).
 * ``height``: H in [0, √3] of a 5-D hast2006 table (0 by default); ``topology``: a texture of
   topology-map texels b ∈ [0, 1], H_eff = clamp(height + 0.5·b − 0.25, 0, √3) (MODEL.md §6.1).
+  A texture whose stored values (a bitmap's data, a constant's or checkerboard's values) hold a
+  texel outside [0, 1] or NaN is refused when the scene loads (FORMAT.md §9); what a lookup
+  still meets outside [0, 1] (another texture's values) is saturated, and NaN taken as ½.
 * The fibre tangent, in the shading frame (s = ∂p/∂u made orthogonal to the shading normal,
   t = n × s, n): ``tangent`` = ``"dpdu"`` (the default: fibres along u) or ``"dpdv"``; then
   turned about n by ``rotation`` (degrees; a number or a texture); or, instead of both,
@@ -29,6 +32,15 @@ Properties:
   (cosine sampling only, for comparisons).
 * ``conserve_energy`` (false): shade with :meth:`fibertab.loaders.table.Table.energy_conserving`, so that
   k_d + k_s ≤ 1 keeps every albedo ≤ 1; by default the poster's unnormalised lobe.
+
+Variants: the colours are the variant's own spectrum, as in Mitsuba's own BSDFs (an RGB colour
+upsampled in spectral variants, its luminance in mono ones); a polarised variant gets the
+depolariser, as Mitsuba's ``diffuse`` does; the sampler mixes its lobes by the colours' means.
+``mi.traverse`` lists ``diffuse_reflectance``, ``specular_reflectance``, ``topology``,
+``height`` and ``rotation`` (the numbers are Dr.Jit values in JIT variants, differentiable
+through the lookup; read-only in scalar variants); an update checks them as loading does.
+Errors while a scene loads: Mitsuba shows the message on the last line, after the Python stack
+that nanobind appends to any error a Python plugin raises (a one-line error needs a C++ plugin).
 
 Shading (docs/FORMAT.md §12): ``eval`` returns f_r·cos θ_o with L = ``wo`` (towards the light) and
 V = ``si.wi`` in radiance transport,
@@ -115,6 +127,21 @@ def tables_in_memory() -> int:
     return len(_tables)
 
 
+def _check_topology(mi: Any, texture: Any) -> None:
+    """Refuse a topology texture whose stored values hold a texel outside [0, 1] or NaN (FORMAT.md
+    §9), as the other loaders refuse such texels; a lookup cannot raise per pixel."""
+    import numpy as np
+
+    from fibertab.topology import check_texels
+
+    for key, value in mi.traverse(texture).items():
+        if key.split(".")[-1] in ("data", "value"):
+            try:
+                check_texels(np.asarray(value, dtype=np.float64))
+            except ParameterError as exc:
+                raise ParameterError(f"the 'topology' texture ({key}): {exc}") from None
+
+
 def register(name: str = PLUGIN) -> None:
     """Register the BSDF under ``name`` for the current Mitsuba variant (set one first)."""
     mi = _mitsuba()
@@ -145,7 +172,20 @@ def _make_class(mi: Any) -> type:
     from fibertab.loaders.shading import INV_PI
 
     jit = not variant_is_scalar(mi.variant())
+    polarized = bool(mi.is_polarized)
     F = mi.BSDFFlags
+
+    def black() -> Any:
+        return mi.UnpolarizedSpectrum(0.0)
+
+    def radiance(value: Any) -> Any:
+        # the variant's Spectrum: a polarised one gets the depolariser, as Mitsuba's diffuse does
+        return mi.depolarizer(value) if polarized else value
+
+    def mean(colour: Any) -> Any:
+        # the mean over the colour channels (1 in mono, 3 in RGB, the wavelengths in spectral)
+        n = len(colour)
+        return sum(colour[k] for k in range(n)) / n
     diffuse_flags = F.DiffuseReflection | F.FrontSide
     glossy_flags = F.GlossyReflection | F.FrontSide | F.Anisotropic
 
@@ -163,6 +203,8 @@ def _make_class(mi: Any) -> type:
             self.kd = props.get_texture("diffuse_reflectance", DEFAULT_DIFFUSE)
             self.ks = props.get_texture("specular_reflectance", DEFAULT_SPECULAR)
             self.topology = props.get_texture("topology") if "topology" in props else None
+            if self.topology is not None:
+                _check_topology(mi, self.topology)
             self.height = float(props.get("height", self.table.fixed_height or 0.0))
             if not 0.0 <= self.height <= SQRT3 + 1e-9:
                 raise ParameterError(f"height must lie in [0, √3]; got {self.height}")
@@ -200,6 +242,35 @@ def _make_class(mi: Any) -> type:
                 self._upload()
             self.m_components = [diffuse_flags, glossy_flags]
             self.m_flags = diffuse_flags | glossy_flags
+            if jit:  # Dr.Jit values, so that mi.traverse can set them and differentiate through them
+                self.height = mi.Float(self.height)
+                if isinstance(self.rotation, float):
+                    self.rotation = mi.Float(self.rotation)
+
+        # --- scene parameters (mi.traverse) -------------------------------------------------
+
+        def traverse(self, callback: Any) -> None:
+            """The colours, the topology map, the height and the rotation, differentiable in JIT
+            variants (where they are Dr.Jit values; in scalar variants the numbers are read-only),
+            and the height only where the table has an H axis."""
+            D = +mi.ParamFlags.Differentiable
+            fixed = +mi.ParamFlags.ReadOnly | +mi.ParamFlags.NonDifferentiable
+            callback.put("diffuse_reflectance", self.kd, D)
+            callback.put("specular_reflectance", self.ks, D)
+            if self.topology is not None:
+                callback.put("topology", self.topology, D)
+            callback.put("height", self.height, D if jit and self.table.has_height else fixed)
+            if self.rotation is not None:
+                number = not isinstance(self.rotation, mi.Texture)
+                callback.put("rotation", self.rotation, fixed if number and not jit else D)
+
+        def parameters_changed(self, keys: Any = ()) -> None:
+            if "topology" in keys and self.topology is not None:  # new texels: the load's check again
+                _check_topology(mi, self.topology)
+            if "height" in keys:
+                h = dr.detach(self.height)
+                if not bool(dr.all((h >= 0.0) & (h <= SQRT3 + 1e-6), axis=None)):
+                    raise ParameterError(f"height must lie in [0, √3]; got {h}")
 
         # --- the fibre frame ---------------------------------------------------------------
 
@@ -218,7 +289,7 @@ def _make_class(mi: Any) -> type:
                 return dr.select(ok, a.x / dr.select(ok, r, 1.0), 1.0), dr.select(ok, a.y / dr.select(ok, r, 1.0), 0.0)
             angle: Any = 0.5 * math.pi if self.tangent == "dpdv" else 0.0
             if self.rotation is not None:
-                rot = self.rotation if isinstance(self.rotation, float) else self.rotation.eval_1(si, active)
+                rot = self.rotation.eval_1(si, active) if isinstance(self.rotation, mi.Texture) else self.rotation
                 angle = angle + rot * (math.pi / 180.0)
             if isinstance(angle, float):
                 return math.cos(angle), math.sin(angle)
@@ -240,6 +311,7 @@ def _make_class(mi: Any) -> type:
             if self.topology is None:
                 return self.height
             b = self.topology.eval_1(si, active)
+            b = dr.select(dr.isnan(b), 0.5, dr.clip(b, 0.0, 1.0))  # as a shader does (FORMAT.md §9)
             return dr.clip(self.height + 0.5 * b - 0.25, 0.0, SQRT3)
 
         def _enabled(self, ctx: Any) -> tuple[bool, bool]:
@@ -289,25 +361,25 @@ def _make_class(mi: Any) -> type:
             cos_o = mi.Frame3f.cos_theta(wo)
             active = active & (cos_i > 0.0) & (cos_o > 0.0)
             if not (has_d or has_s) or (not jit and not active):
-                return mi.Color3f(0.0)
+                return radiance(black())
             importance = ctx.mode == mi.TransportMode.Importance
             c, s = self._frame(si, active)
             L, V = (si.wi, wo) if importance else (wo, si.wi)
             L, V = self._to_fibre(L, c, s), self._to_fibre(V, c, s)
             i_d, i_s = self._intensities(self._H(si, active), L, V, active)
-            value = mi.Color3f(0.0)
+            value = black()
             if has_d:
                 value = value + self.kd.eval(si, active) * (i_d * INV_PI)
             if has_s:
                 value = value + self.ks.eval(si, active) * i_s
             if importance:  # f(L = wi, V = wo)·cos θ_o
                 value = value * dr.select(active, cos_o / self._cos_light(L), 0.0)
-            return dr.select(active, value, 0.0)
+            return radiance(dr.select(active, value, 0.0))
 
         def _colours(self, si: Any, active: Any, has_d: bool, has_s: bool) -> tuple[Any, Any]:
-            kd = self.kd.eval(si, active) if has_d else mi.Color3f(0.0)
-            ks = self.ks.eval(si, active) if has_s else mi.Color3f(0.0)
-            return kd, ks
+            kd = self.kd.eval(si, active) if has_d else black()
+            ks = self.ks.eval(si, active) if has_s else black()
+            return mean(kd), mean(ks)
 
         def pdf(self, ctx: Any, si: Any, wo: Any, active: Any = True) -> Any:
             has_d, has_s = self._enabled(ctx)
@@ -324,8 +396,7 @@ def _make_class(mi: Any) -> type:
                 p = self.j.pdf(mode, out, other, kd, ks, H, active, self.sampling)
             else:
                 p = self.table.pdf_one((out[0], out[1], out[2]), (other[0], other[1], other[2]),
-                                       (kd[0] + kd[1] + kd[2]) / 3.0, (ks[0] + ks[1] + ks[2]) / 3.0,
-                                       float(H), mode, self.sampling)
+                                       float(kd), float(ks), float(H), mode, self.sampling)
             return dr.select(active, p, 0.0)
 
         def eval_pdf(self, ctx: Any, si: Any, wo: Any, active: Any = True) -> tuple[Any, Any]:
@@ -337,7 +408,7 @@ def _make_class(mi: Any) -> type:
             active = active & (cos_i > 0.0)
             bs = dr.zeros(mi.BSDFSample3f)
             if not (has_d or has_s) or (not jit and not active):
-                return bs, mi.Color3f(0.0)
+                return bs, radiance(black())
             c, s = self._frame(si, active)
             out = self._to_fibre(si.wi, c, s)
             mode = "importance" if ctx.mode == mi.TransportMode.Importance else "radiance"
@@ -347,8 +418,7 @@ def _make_class(mi: Any) -> type:
                 w, lobe = self.j.sample(mode, out, kd, ks, H, sample1, sample2, active, self.sampling)
             else:
                 wf, lobe = self.table.draw_one((out[0], out[1], out[2]), (sample1, sample2[0], sample2[1]),
-                                               (kd[0] + kd[1] + kd[2]) / 3.0, (ks[0] + ks[1] + ks[2]) / 3.0,
-                                               float(H), mode, self.sampling)
+                                               float(kd), float(ks), float(H), mode, self.sampling)
                 w = mi.Vector3f(*wf)
             bs.wo = self._from_fibre(w, c, s)
             bs.eta = 1.0
