@@ -177,7 +177,8 @@ def make_spec(
 #: the default resolutions of a factored table: 56 × 64 Chebyshev points of φ_L × φ_E, 30 heights,
 #: 14 samples of r (and D): 6.5 MB of float32. Chosen by bench/bench_factored.py-style runs on three
 #: sets of 20 000 uniform random points: RMS ≤ 0.14 % of the peak in both channels, max ≤ 4.4 %,
-#: and about a fifth of the dense default's tabulation time. The diffuse wants heights (23 → 30
+#: and a fourth to a fifth of the dense default's tabulation time (its setup per (H, φ_L, φ_E) is
+#: ft_tab.h's, and there are 1.3x as many triples as the dense default has). The diffuse wants heights (23 → 30
 #: takes its RMS from 0.16 % to 0.13 %) and φ samples for its grazing retro-reflection kink, the
 #: specular φ_E samples at grazing view (56 of them err by 7 % there), and little beyond 14 r samples
 FACTORED_PHI_L = 56
