@@ -61,6 +61,8 @@ from fibertab_cli import plot_cmd  # noqa: E402
 cli.add_command(plot_cmd.command)
 from fibertab_cli import sweep_cmd  # noqa: E402
 cli.add_command(sweep_cmd.command)
+from fibertab_cli import view_cmd  # noqa: E402
+cli.add_command(view_cmd.command)
 
 
 def main() -> None:
