@@ -204,8 +204,7 @@ def test_offscreen_png_and_exr(tmp_path) -> None:
     assert lum.max() > lum[0, 0] + 100 and (lum > lum[0, 0] + 30).mean() > 0.2  # the torus, on the background
     res = CliRunner().invoke(_cli(), [*common, "-o", str(exr), "--mode", "banks1994", "--lod", "table"])
     assert res.exit_code == 0, res.output
-    with OpenEXR.File(str(exr)) as f:
-        r = f.channels()["R"].pixels
+    r = OpenEXR.File(str(exr), separate_channels=True).channels()["R"].pixels
     assert r.shape == (64, 96) and r.dtype == np.float32
     assert r.max() > 10 * r[0, 0] > 0.0
 
