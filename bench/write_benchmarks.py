@@ -60,6 +60,13 @@ one after the other in one process and by a new `fibertab export` process each (
 loop pays). Each worker's PoCL already uses every core, so a second worker on the same cores
 overlaps one table's compression and writing with another's kernel, no more; more machines or
 devices are what a sweep scales with."""),
+    ("The real-time viewer against Blinn–Phong",
+     ["bench_view.py"],
+     """`fibertab view --offscreen --benchmark` at 1920×1080 on the GL at hand (here Mesa's llvmpipe,
+software rasterisation on the shared CPU cores, so only the ratios in this one run mean anything):
+each pass's median frame time against a plain Blinn–Phong pass of the same torus mesh at the same
+distance. The tables are the viewer's defaults (dense, exported in memory); "tile 8 px" is where
+the close-up fibres cover the torus but its inner side, "tile 1 px" where the table shades it all."""),
 ]
 
 

@@ -227,5 +227,6 @@ def test_benchmark_rows(gl_scene) -> None:
     r, sc, vr = gl_scene
     rows = vr.benchmark(r, sc.ViewSettings(width=64, height=48), frames=1)
     names = [row.name for row in rows]
-    assert names[0] == "blinn-phong" and "hast2006+map (auto, close-up)" in names
+    assert names[0] == "blinn-phong" and "hast2006+map (auto), tile 8 px" in names
+    assert rows[names.index("hast2006+map (auto), tile 8 px")].distance < rows[names.index("blinn-phong, tile 1 px")].distance
     assert all(row.ms > 0 and row.ratio > 0 for row in rows)

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fibertab.errors import FibertabError, ParameterError
-from fibertab.view.scene import MODES, Mesh, ViewSettings
+from fibertab.view.scene import MODES, Camera, Mesh, ViewSettings
 
 __all__ = ["ViewError", "Renderer", "offscreen_context", "shader_source", "render_image", "benchmark",
            "BenchRow", "MAX_SAMPLES_FIBRES"]
@@ -233,32 +233,31 @@ def _frame_ms(renderer: Renderer, s: ViewSettings, fbo: Any, frames: int, baseli
     return 1e3 * float(np.median(times))
 
 
-def benchmark(renderer: Renderer, s: ViewSettings, *, frames: int = 5, near: float | None = None,
+def benchmark(renderer: Renderer, s: ViewSettings, *, frames: int = 5,
               modes: Sequence[str] = tuple(MODES)) -> list[BenchRow]:
     """Median frame times at ``s.width`` × ``s.height`` (8-bit sRGB target, as a window), each against a
-    plain Blinn–Phong pass of the same mesh measured in the same run.
+    plain Blinn–Phong pass of the same mesh at the same distance, measured in the same run.
 
-    Rows: the Blinn–Phong pass; every mode from its table (``--lod table``) at ``s.camera``'s distance;
-    the "+ map" mode with the automatic level there; and, at ``near`` (default: the distance where the
-    outer equator's tile spans 8 pixels), the "+ map" mode with the close-up level active.
+    At ``s.camera``'s distance: the Blinn–Phong pass, every mode from its table (``--lod table``)
+    and the "+ map" mode with the automatic level. Then the "+ map" mode, table and automatic
+    level, at the distances where a tile (two fibres) on the outer equator spans 8 pixels (the
+    close-up level covers the torus but for its inner side) and 1 pixel (the table everywhere).
     """
     if frames < 1:
         raise ParameterError("the benchmark needs at least one frame")
     fbo = framebuffer(renderer.ctx, s.width, s.height, dtype="f1")
-    base = _frame_ms(renderer, s, fbo, frames, True)
-    rows = [BenchRow("blinn-phong", "-", "-", s.camera.distance, base, 1.0)]
-    for mode in modes:
-        ms = _frame_ms(renderer, s.with_(mode=mode, split=None, lod="table"), fbo, frames, False)
-        rows.append(BenchRow(f"{mode} (table)", mode, "table", s.camera.distance, ms, ms / base))
-    ms = _frame_ms(renderer, s.with_(mode="hast2006+map", split=None, lod="auto"), fbo, frames, False)
-    rows.append(BenchRow("hast2006+map (auto)", "hast2006+map", "auto", s.camera.distance, ms, ms / base))
-    if near is None:
-        near = closeup_distance(s, 8.0)
-    sn = s.with_(camera=s.camera.__class__(near, s.camera.azimuth, s.camera.elevation, s.camera.fov))
-    base_n = _frame_ms(renderer, sn, fbo, frames, True)
-    rows.append(BenchRow("blinn-phong (near)", "-", "-", near, base_n, 1.0))
-    ms = _frame_ms(renderer, sn.with_(mode="hast2006+map", split=None, lod="auto"), fbo, frames, False)
-    rows.append(BenchRow("hast2006+map (auto, close-up)", "hast2006+map", "auto", near, ms, ms / base_n))
+    rows: list[BenchRow] = []
+    c = s.camera
+    places = [(c.distance, ""), (closeup_distance(s, 8.0), ", tile 8 px"), (closeup_distance(s, 1.0), ", tile 1 px")]
+    for i, (distance, where) in enumerate(places):
+        sd = s.with_(camera=Camera(distance, c.azimuth, c.elevation, c.fov), split=None)
+        base = _frame_ms(renderer, sd, fbo, frames, True)
+        rows.append(BenchRow(f"blinn-phong{where}", "-", "-", distance, base, 1.0))
+        for mode in (modes if i == 0 else ("hast2006+map",)):
+            ms = _frame_ms(renderer, sd.with_(mode=mode, lod="table"), fbo, frames, False)
+            rows.append(BenchRow(f"{mode} (table){where}", mode, "table", distance, ms, ms / base))
+        ms = _frame_ms(renderer, sd.with_(mode="hast2006+map", lod="auto"), fbo, frames, False)
+        rows.append(BenchRow(f"hast2006+map (auto){where}", "hast2006+map", "auto", distance, ms, ms / base))
     for a in fbo.color_attachments:
         a.release()
     fbo.release()
