@@ -16,8 +16,12 @@ frames after a warm-up, each frame finished (``ctx.finish()``) before it is time
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
@@ -31,7 +35,9 @@ def main() -> None:
            "--frames", str(a.frames), "--distance", str(a.distance)]
     for t in a.table:
         cmd += ["--table", t]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    # this checkout's fibertab, not whichever one is installed
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), str(ROOT / "cli"), os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     if proc.returncode != 0:
         raise SystemExit(proc.stderr.strip() or proc.stdout.strip())
     lines = proc.stdout.strip().splitlines()
