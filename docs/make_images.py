@@ -34,6 +34,7 @@ SMALL = {
     "export": ["-r", "8", "--heights", "5", "-q"],
     "render": ["--panel-size", "96x80", "--rays", "1", "-r", "8", "--heights", "5", "-q"],
     "plot": ["--window-size", "480x300", "--directions", "16", "-q"],
+    "view": ["--size", "160x120", "-r", "8", "--heights", "5", "-q"],
 }
 
 

@@ -92,3 +92,26 @@ def test_the_committed_images_are_what_the_readme_commands_make():
     panel = (rd.Settings().width, rd.Settings().height)
     assert torus.shape[1::-1] == fig.figure_size(panel, 4, 2)
     _difference_rows_are_coloured(torus, panel)
+
+
+def _lod_panels(img, w, gap=4):
+    bg = img[0, -1]
+    return [np.abs(img[:, i * (w + gap):i * (w + gap) + w] - bg).max(axis=-1) > 12 for i in range(3)]
+
+
+def test_the_small_lod_picture_shows_the_torus_at_three_distances(small_images):
+    img = small_images["lod.png"]
+    assert img.shape == (120, 3 * 160 + 2 * 4, 3)
+    near, mid, far = (p.mean() for p in _lod_panels(img, 160))
+    assert near > mid > far > 0.005  # farther, smaller
+
+
+def test_the_committed_lod_picture_is_what_the_readme_command_makes():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    size = re.search(r"--size (\d+)x(\d+)((?: --distance [\d.]+)+) -f", readme)
+    assert size, "the README's fibertab view command"
+    w, h, n = int(size.group(1)), int(size.group(2)), size.group(3).count("--distance")
+    img = np.asarray(Image.open(ROOT / "docs" / "images" / "lod.png").convert("RGB")).astype(np.int16)
+    assert img.shape == (h, n * w + (n - 1) * 4, 3)
+    near, mid, far = (p.mean() for p in _lod_panels(img, w))
+    assert near > mid > far > 0.005

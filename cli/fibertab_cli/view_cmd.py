@@ -57,8 +57,9 @@ def has_display() -> bool:
 @click.option("--split", type=click.Choice(_MODE_NAMES), default=None, help="A second method on the right half.")
 @click.option("--lod", type=click.Choice(["auto", "fibres", "table"]), default="auto", show_default=True,
               help="Level of detail: explicit fibres near and the table far (auto), or one of them everywhere.")
-@click.option("--distance", type=float, default=11.0, show_default=True,
-              help="Camera distance from the centre, in the torus' tube radii.")
+@click.option("--distance", "distances", type=float, multiple=True, default=(11.0,), show_default=True,
+              help="Camera distance from the centre, in the torus' tube radii.  With -o, several give a row "
+                   "of panels, one per distance.")
 @click.option("--elevation", type=float, default=55.0, show_default=True, help="Camera elevation, degrees.")
 @click.option("--azimuth", type=float, default=0.0, show_default=True, help="Camera azimuth around the axis, degrees.")
 @click.option("--fibres", type=float, default=256.0, show_default=True,
@@ -94,7 +95,7 @@ def has_display() -> bool:
 @click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def command(offscreen: bool, output: Path | None, size: str | None, mode: str, split: str | None, lod: str,
-            distance: float, elevation: float, azimuth: float, fibres: float, table_paths: tuple[Path, ...],
+            distances: tuple[float, ...], elevation: float, azimuth: float, fibres: float, table_paths: tuple[Path, ...],
             exponent: float, resolution: int, heights: int, mesh_path: Path | None, tangent_axis: str | None,
             height_math: float, topology: str, map_image: Path | None, map_seed: int | None, map_strength: float,
             lights: tuple[str, ...], exposure: float, benchmark: bool, frames: int, device: str | None,
@@ -116,8 +117,11 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
     fibertab view
     fibertab view --split hast2006 --mode hast2006+map
     fibertab view --offscreen -o torus.png --distance 20 --lod auto
+    fibertab view --offscreen -o lod.png --distance 5 --distance 11 --distance 40
     fibertab view --offscreen --benchmark
     """
+    from fibertab.view.scene import DEFAULT_LIGHTS, Camera, ViewSettings
+
     try:
         if benchmark and not offscreen:
             raise ParameterError("--benchmark needs --offscreen")
@@ -125,6 +129,9 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
             raise ParameterError("--offscreen needs -o FILE (a .png or .exr image) or --benchmark")
         if output is not None and not offscreen:
             raise ParameterError("-o is for --offscreen images")
+        if len(distances) > 1 and output is None:
+            raise ParameterError("several --distance values make a row of panels: give --offscreen -o FILE")
+        cameras = [Camera(d, azimuth, elevation) for d in distances]
         if map_image is not None and map_seed is not None:
             raise ParameterError("--map-seed is for the built-in map; it cannot go with --map IMAGE")
         if len(lights) > 2:
@@ -132,10 +139,8 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
         w, h = parse_size(size) if size is not None else ((1920, 1080) if benchmark else (1280, 720))
         axis = _numbers(tangent_axis, 3, "--tangent-axis") if tangent_axis is not None else None
         light_dirs = [_numbers(l, 3, "--light") for l in lights]
-        from fibertab.view.scene import DEFAULT_LIGHTS, Camera, ViewSettings
-
         light_dirs += list(DEFAULT_LIGHTS[len(light_dirs):])
-        settings = ViewSettings(width=w, height=h, camera=Camera(distance, azimuth, elevation), mode=mode,
+        settings = ViewSettings(width=w, height=h, camera=Camera(distances[0], azimuth, elevation), mode=mode,
                                 split=split, lights=tuple(light_dirs), exposure=exposure, lod=lod, fibres=fibres,
                                 topology=topology, map_strength=map_strength, height_math=height_math)
     except FibertabError as exc:
@@ -151,7 +156,7 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
         mesh, tables, texels = _inputs(mesh_path, axis, table_paths, exponent, resolution, heights, device,
                                        map_image, map_seed, phases)
         if offscreen:
-            _offscreen(settings, mesh, tables, texels, output, benchmark, frames, force, phases)
+            _offscreen(settings, cameras, mesh, tables, texels, output, benchmark, frames, force, phases)
         else:
             from fibertab.view.app import run
 
@@ -191,7 +196,7 @@ def _inputs(mesh_path: Path | None, axis: Any, table_paths: tuple[Path, ...], ex
     return mesh, tables, texels
 
 
-def _offscreen(settings: Any, mesh: Any, tables: dict[str, Any], texels: Any, output: Path | None, benchmark: bool,
+def _offscreen(settings: Any, cameras: list[Any], mesh: Any, tables: dict[str, Any], texels: Any, output: Path | None, benchmark: bool,
                frames: int, force: bool, phases: Phases) -> None:
     from fibertab.view import renderer as vr
 
@@ -208,9 +213,9 @@ def _offscreen(settings: Any, mesh: Any, tables: dict[str, Any], texels: Any, ou
         from fibertab.figures.figure import to_srgb8
         from fibertab.io.image import write_exr, write_png
 
-        img = phases.run("rendering", lambda: vr.render_image(r, settings))
+        img = phases.run("rendering", lambda: _panels(vr, r, settings, cameras))
         if output.suffix.lower() == ".exr":
-            path = write_exr(output, img, attributes={"fibertab_view": _describe(settings)}, overwrite=force)
+            path = write_exr(output, img, attributes={"fibertab:view": _describe(settings, cameras)}, overwrite=force)
         else:
             from PIL import Image
 
@@ -219,9 +224,24 @@ def _offscreen(settings: Any, mesh: Any, tables: dict[str, Any], texels: Any, ou
     r.release()
 
 
-def _describe(s: Any) -> str:
+def _panels(vr: Any, r: Any, settings: Any, cameras: list[Any], gap: int = 4) -> Any:
+    """One image per camera, side by side with ``gap`` pixels of background between them."""
+    import numpy as np
+
+    images = [vr.render_image(r, settings.with_(camera=c)) for c in cameras]
+    if len(images) == 1:
+        return images[0]
+    h, w = images[0].shape[:2]
+    out = np.empty((h, len(images) * w + (len(images) - 1) * gap, 3), dtype=np.float32)
+    out[...] = settings.background
+    for i, img in enumerate(images):
+        out[:, i * (w + gap):i * (w + gap) + w] = img
+    return out
+
+
+def _describe(s: Any, cameras: list[Any]) -> str:
     import json
 
-    return json.dumps({"mode": s.mode, "split": s.split, "lod": s.lod, "distance": s.camera.distance,
+    return json.dumps({"mode": s.mode, "split": s.split, "lod": s.lod, "distances": [c.distance for c in cameras],
                        "elevation": s.camera.elevation, "azimuth": s.camera.azimuth, "fibres": s.fibres,
                        "lights_view_space": [list(l) for l in s.lights]})
