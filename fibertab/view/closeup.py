@@ -14,8 +14,7 @@ n(φ) = cos φ N + sin φ B (the floor: N), and the sample's intensities are
 S the model's lobe (Phong R·V, Blinn n·h, times n·L with ``spec_cos``), exactly the integrands of
 MODEL.md (3.1) and (3.6). Why the levels agree: x uniform over one period puts a visible point's
 arc element dφ at weight cos(φ − φ_E) dφ / (P cos φ_E) (the projected width, identity (3.2)), so
-the average of (i_d, i_s) over x is (I_d, I_s), the table's value (docs/MODEL.md, "Levels of
-detail"). :func:`footprint_average` checks it against the models' references in the tests.
+the average of (i_d, i_s) over x is (I_d, I_s), the table's value (MODEL.md §14). :func:`footprint_average` checks it against the models' references in the tests.
 
 Banks' fast method has no cross-section geometry (MODEL.md §2: one normal per direction), so it
 has no close-up level: the viewer shades it from its table at every distance.

@@ -3,7 +3,7 @@
 // sample at position x across the tile (fibre radii) starts a viewing ray at (x, y0) down along
 // -u_V; the first unit circle (or floor) it meets is the visible point; a shadow ray from there
 // along u_L decides whether it is lit; (i_d, i_s) = (max(0, n.L), S) there when lit, else 0.
-// The footprint average of (i_d, i_s) is the table's (I_d, I_s) (docs/MODEL.md, Levels of detail).
+// The footprint average of (i_d, i_s) is the table's (I_d, I_s) (MODEL.md §14).
 
 const int CU_MAX_TILES = 32;   // a ray is followed across at most this many tiles
 const float CU_EPS = 1e-5;

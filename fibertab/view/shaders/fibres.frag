@@ -1,6 +1,6 @@
 #version 330 core
 // fibertab view: a fibre-wound surface shaded from a fibertab table (far) or by explicit fibres
-// (near), with a transition driven by the fibre period in pixels (docs/MODEL.md, Levels of detail).
+// (near), with a transition driven by the fibre period in pixels (MODEL.md §14).
 #include "fibertab.glsl"
 #include "closeup.glsl"
 
