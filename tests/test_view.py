@@ -230,3 +230,41 @@ def test_benchmark_rows(gl_scene) -> None:
     assert names[0] == "blinn-phong" and "hast2006+map (auto), tile 8 px" in names
     assert rows[names.index("hast2006+map (auto), tile 8 px")].distance < rows[names.index("blinn-phong, tile 1 px")].distance
     assert all(row.ms > 0 and row.ratio > 0 for row in rows)
+
+
+# --- fibertab render --closeup: the same level in the offline figure -------------------------------
+
+def test_render_closeup_rows_keep_the_tables_mean(gl_scene) -> None:
+    from fibertab.figures import render as rd
+    from fibertab.view.offline import CloseupShader, torus_tiles
+
+    r, _, _ = gl_scene
+    settings = rd.Settings(width=96, height=80, samples=1)
+    scene = rd.Scene(settings)
+    tables = {m: rd.TableShader(t) for m, t in r.tables.items()}
+    rows = rd.ROWS[:3]
+    plain = rd.render(scene, tables, rows)
+    shaders = dict(tables)
+    for m in ("poulin1990", "hast2006"):
+        xi, w = torus_tiles(scene.hits, 32.0, m)
+        assert 0.02 < np.median(w) < 0.25  # a tile spans 4 to 50 pixels: the close-up level
+        shaders[m] = CloseupShader(tables[m], xi, w)
+    near = rd.render(scene, shaders, rows)
+    inside = scene.hits.mask.all(axis=-1)
+    np.testing.assert_array_equal(near.image[0], plain.image[0])  # Banks: its table at every distance
+    for i in (1, 2):
+        a, b = near.image[i][:, inside], plain.image[i][:, inside]
+        assert np.abs(a - b).max() > 0.05  # single fibres, with their grooves and shadows
+        assert a.mean() == pytest.approx(b.mean(), rel=0.01)  # measured 0.2 % and 0.1 %: 32 and 16 tiles around
+
+
+def test_render_closeup_cli(tmp_path) -> None:
+    out = tmp_path / "c.png"
+    res = CliRunner().invoke(_cli(), ["render", "-o", str(out), "--closeup", "--fibres", "40", "--panel-size", "64x48",
+                                      "--rays", "1", "-r", "8", "--heights", "5", "-q"])
+    assert res.exit_code == 0, res.output
+    assert out.is_file()
+    res = CliRunner().invoke(_cli(), ["render", "-o", str(out), "--closeup", "--direct", "-f"])
+    assert res.exit_code == 2 and "--closeup and --direct cannot go together" in res.output
+    res = CliRunner().invoke(_cli(), ["render", "-o", str(out), "--closeup", "--fibres", "1", "-f"])
+    assert res.exit_code == 2 and "--fibres takes a number ≥ 2" in res.output

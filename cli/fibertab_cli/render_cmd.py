@@ -87,6 +87,11 @@ def _size(text: str) -> tuple[int, int]:
 @click.option("--direct", type=click.Choice(["opencl", "numpy"]), is_flag=False, flag_value="opencl",
               default=None, help="Shade from the models themselves (OpenCL kernel, or the slow NumPy reference) "
                                  "instead of the tables, and report how the two renders differ.")
+@click.option("--closeup", is_flag=True,
+              help="Draw the fibres one by one where a tile (two fibres) spans more than 2 pixels, blended to the "
+                   "table between 4 and 2 pixels (the viewer's level of detail, MODEL.md §14); Banks' row keeps its table.")
+@click.option("--fibres", type=float, default=128.0, show_default=True,
+              help="With --closeup: fibres around the torus' outer equator.")
 @click.option("--device", metavar="SPEC", help="OpenCL device: P:D, cpu, gpu, or part of its name.  [default: PoCL]")
 @click.option("-f", "--force", is_flag=True, help="Overwrite existing output files.")
 @click.option("--force-size", is_flag=True, help="Render even if the work needs more memory than is available.")
@@ -95,7 +100,8 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
            lights: tuple[str, ...], exponent: float | None, diffuse: str, specular: str, ambient: float,
            exposure: str, topology: str, map_image: Path | None, map_seed: int | None, map_repeat: str,
            table_paths: tuple[Path, ...], resolution: int, heights: int, save_tables: Path | None,
-           direct: str | None, device: str | None, force: bool, force_size: bool, quiet: bool) -> None:
+           direct: str | None, closeup: bool, fibres: float, device: str | None, force: bool, force_size: bool,
+           quiet: bool) -> None:
     """Render the poster's comparison: a fibre-wound torus shaded four ways under each light.
 
     Rows, top to bottom: Banks' fast method, Poulin–Fournier, Hast's varying topology, and
@@ -112,6 +118,7 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
     fibertab render -o torus.png -t silk.exr -l 0,1,1 -l 1,0,0.3 --map weave.png
     fibertab render -o torus.png --direct         # also report table vs model
     fibertab render -o torus.png --exr torus.exr  # also the linear image
+    fibertab render -o torus.png --closeup --fibres 96   # fibres drawn one by one where they are large
     """
     from fibertab.figures import figure as fig
     from fibertab.figures import render as rd
@@ -127,6 +134,10 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
             raise ParameterError("the figure (-o) and the linear image (--exr) need different file names")
         if map_image is not None and map_seed is not None:
             raise ParameterError("--map-seed is for the built-in map; it cannot go with --map IMAGE")
+        if closeup and direct is not None:
+            raise ParameterError("--closeup and --direct cannot go together: --direct compares the tables with the models")
+        if not (math.isfinite(fibres) and fibres >= 2.0):
+            raise ParameterError(f"--fibres takes a number ≥ 2; got {fibres:g}")
         w, h = _size(size)
         settings = rd.Settings(
             width=w, height=h, samples=samples, elevation=elevation,
@@ -179,6 +190,12 @@ def command(output: Path, exr_path: Path | None, size: str, samples: int, elevat
                     click.echo(str(path))
         scene = rd.Scene(settings, texels)
         shaders: dict[str, Any] = {m: rd.TableShader(t) for m, t in tables.items()}
+        if closeup:
+            from fibertab.view.offline import CloseupShader, torus_tiles
+
+            for m in ("poulin1990", "hast2006"):
+                shaders[m] = CloseupShader(shaders[m], *torus_tiles(scene.hits, fibres, m))
+                sources[m] += f"; close-up level with {fibres:g} fibres"
         result = rd.render(scene, shaders, progress=phases.start("shading through the tables", scene.work()))
         phases.close()
         report: list[str] = []

@@ -369,7 +369,10 @@ def render(scene: Scene, shaders: Mapping[str, Shader], rows: Sequence[Row] = RO
             values = np.empty((hits.count, 2))
             for a in range(0, hits.count, chunk):
                 sl = slice(a, a + chunk)
-                values[sl] = shader(light[sl], view[sl], H[sl])
+                if getattr(shader, "per_hit", False):  # a shader that needs to know which hits (the close-up level)
+                    values[sl] = shader(light[sl], view[sl], H[sl], where=sl)
+                else:
+                    values[sl] = shader(light[sl], view[sl], H[sl])
                 if progress is not None:
                     progress(min(chunk, hits.count - a))
             # radiance = E (k_d/π I_d + k_s I_s) + ambient k_d  (fibertab.loaders.shading.shade, FORMAT.md §12)

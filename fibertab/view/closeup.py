@@ -22,8 +22,10 @@ has no close-up level: the viewer shades it from its table at every distance.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,27 +47,33 @@ _MAX_TILES = 32
 @dataclass(frozen=True)
 class Profile:
     """One period of a fibre profile: unit circles at ``centres`` (x, y), repeated every ``period``
-    along x, and (Poulin–Fournier) a floor y = 0 under them; ``y0`` is the top of the profile."""
+    along x, and (Poulin–Fournier) a floor y = 0 under them. The centres and the period may be
+    arrays (one profile per sample, e.g. a height per pixel), broadcast against the samples."""
 
-    centres: tuple[tuple[float, float], ...]
-    period: float
+    centres: tuple[tuple[Any, Any], ...]
+    period: Any
     floor: bool
 
     @property
-    def y0(self) -> float:
+    def y0(self) -> Any:
         """Where the viewing rays start: one radius above the profile's top (strictly above every circle)."""
-        return max(c[1] for c in self.centres) + 2.0
+        return functools.reduce(np.maximum, [np.asarray(c[1], dtype=np.float64) for c in self.centres]) + 2.0
 
     @property
-    def bottom(self) -> float:
-        return 0.0 if self.floor else min(c[1] for c in self.centres) - 1.0
+    def bottom(self) -> Any:
+        if self.floor:
+            return 0.0
+        return functools.reduce(np.minimum, [np.asarray(c[1], dtype=np.float64) for c in self.centres]) - 1.0
 
 
-def profile(model: str, H: float = 0.0, *, d: float = 2.0, h: float = 1.0) -> Profile:
-    """The tile of ``model``: hast2006 at height ``H`` (§5.2), poulin1990 with spacing ``d`` and axis height ``h`` (§4.1)."""
+def profile(model: str, H: ArrayLike = 0.0, *, d: float = 2.0, h: float = 1.0) -> Profile:
+    """The tile of ``model``: hast2006 at height ``H`` (§5.2; a number or an array), poulin1990 with
+    spacing ``d`` and axis height ``h`` (§4.1)."""
     if model == "hast2006":
-        H = min(max(float(H), 0.0), SQRT3)
-        a = 2.0 * math.cos(math.asin(0.5 * H))
+        H = np.clip(np.asarray(H, dtype=np.float64), 0.0, SQRT3)
+        a = 2.0 * np.cos(np.arcsin(0.5 * H))
+        if a.ndim == 0:
+            H, a = float(H), float(a)
         return Profile(((0.0, 0.0), (a, H)), 2.0 * a, False)
     if model == "poulin1990":
         if not (d >= 2.0 and -1.0 < h <= 1.0):
@@ -112,7 +120,7 @@ def cast(x: ArrayLike, phi_e: ArrayLike, prof: Profile) -> tuple[Array, Array, A
     x = np.asarray(x, dtype=np.float64)
     phi_e = np.broadcast_to(np.asarray(phi_e, dtype=np.float64), x.shape)
     dx, dy = -np.sin(phi_e), -np.cos(phi_e)  # down the viewing ray: −û_V
-    oy = np.full(x.shape, prof.y0)
+    oy = np.broadcast_to(np.asarray(prof.y0, dtype=np.float64), x.shape).copy()
     depth = prof.y0 - prof.bottom
     span = np.minimum(depth * np.abs(np.tan(phi_e)), _MAX_TILES * prof.period)
     t, cx, cy = _circle_hits(x, oy, dx, dy, prof, span)

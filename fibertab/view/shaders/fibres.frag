@@ -90,7 +90,10 @@ void main()
         phase = v_uv.y * 0.5 * u_fibres;
         mapc = u_map_repeat * v_uv;
     }
-    float scale = exp2(-float(k));
+    // Poulin-Fournier's tile is one fibre, and its fibres do not climb: N tiles around the ring
+    if (u_model == 1)
+        k = 0;
+    float scale = u_model == 1 ? 2.0 : exp2(-float(k));
     float xi = phase * scale + tile_shift(k);
     float w = length(vec2(dFdx(phase), dFdy(phase))) * scale;   // tiles per pixel
     if (u_use_map == 1) {
