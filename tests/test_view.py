@@ -268,3 +268,55 @@ def test_render_closeup_cli(tmp_path) -> None:
     assert res.exit_code == 2 and "--closeup and --direct cannot go together" in res.output
     res = CliRunner().invoke(_cli(), ["render", "-o", str(out), "--closeup", "--fibres", "1", "-f"])
     assert res.exit_code == 2 and "--fibres takes a number ≥ 2" in res.output
+
+
+PLY = """ply
+format ascii 1.0
+element vertex 4
+property float x
+property float y
+property float z
+property float nx
+property float ny
+property float nz
+property float s
+property float t
+element face 2
+property list uchar int vertex_indices
+end_header
+-1 -1 0 0 0 1 0 0
+1 -1 0 0 0 1 1 0
+1 1 0 0 0 1 1 1
+-1 1 0 0 0 1 0 1
+3 0 1 2
+3 0 2 3
+"""
+STL = """solid q
+facet normal 0 0 1
+outer loop
+vertex -1 -1 0
+vertex 1 -1 0
+vertex 1 1 0
+endloop
+endfacet
+endsolid q
+"""
+
+
+def test_ply_and_stl_meshes(tmp_path) -> None:
+    from fibertab.view import scene as sc
+
+    (tmp_path / "q.ply").write_text(PLY)
+    (tmp_path / "q.stl").write_text(STL)
+    ply = sc.load_mesh(tmp_path / "q.ply")
+    assert ply.has_uv and len(ply.faces) == 2
+    np.testing.assert_allclose(ply.normal, np.tile([0.0, 0.0, 1.0], (4, 1)))
+    np.testing.assert_allclose(ply.tangent, np.tile([1.0, 0.0, 0.0], (4, 1)), atol=1e-12)  # ∂p/∂s
+    with pytest.raises(sc.MeshFileError, match="no texture coordinates.*--tangent-axis"):
+        sc.load_mesh(tmp_path / "q.stl")
+    stl = sc.load_mesh(tmp_path / "q.stl", tangent_axis=(1.0, 1.0, 0.5))
+    np.testing.assert_allclose(stl.normal, np.tile([0.0, 0.0, 1.0], (3, 1)))  # the facet's, by the vertex order
+    np.testing.assert_allclose(stl.tangent, np.tile([2 ** -0.5, 2 ** -0.5, 0.0], (3, 1)), atol=1e-12)  # projected
+    assert not stl.has_uv
+    with pytest.raises(sc.MeshFileError, match="a mesh is .obj, .ply, .stl"):
+        sc.load_mesh(tmp_path / "q.txt")

@@ -77,7 +77,7 @@ def has_display() -> bool:
               help="Show this mesh (OBJ, PLY or STL, with vertex normals) instead of the torus.")
 @click.option("--tangent-axis", metavar="X,Y,Z",
               help="The mesh's fibre direction as a world axis projected onto it.  [default: ∂p/∂u from its UVs]")
-@click.option("-H", "--height", "height_math", type=float, default=0.8, show_default=True,
+@click.option("-H", "--height", type=float, default=0.8, show_default=True,
               help="The mesh's H_math in [0, √3] (the torus takes its own, MODEL.md §6.2).")
 @click.option("--topology", type=click.Choice(["geometric", "linear"]), default="geometric", show_default=True,
               help="H_math on the torus: geometric (cos β = 2^k c) or linear (β = 60°·s).")
@@ -97,7 +97,7 @@ def has_display() -> bool:
 def command(offscreen: bool, output: Path | None, size: str | None, mode: str, split: str | None, lod: str,
             distances: tuple[float, ...], elevation: float, azimuth: float, fibres: float, table_paths: tuple[Path, ...],
             exponent: float, resolution: int, heights: int, mesh_path: Path | None, tangent_axis: str | None,
-            height_math: float, topology: str, map_image: Path | None, map_seed: int | None, map_strength: float,
+            height: float, topology: str, map_image: Path | None, map_seed: int | None, map_strength: float,
             lights: tuple[str, ...], exposure: float, benchmark: bool, frames: int, device: str | None,
             force: bool, quiet: bool) -> None:
     """Show the poster's fibre-wound torus (or a mesh) shaded from tables, in real time.
@@ -142,7 +142,7 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
         light_dirs += list(DEFAULT_LIGHTS[len(light_dirs):])
         settings = ViewSettings(width=w, height=h, camera=Camera(distances[0], azimuth, elevation), mode=mode,
                                 split=split, lights=tuple(light_dirs), exposure=exposure, lod=lod, fibres=fibres,
-                                topology=topology, map_strength=map_strength, height_math=height_math)
+                                topology=topology, map_strength=map_strength, height_math=height)
     except FibertabError as exc:
         raise fail(exc) from None
     if offscreen and output is not None:
