@@ -29,6 +29,8 @@ __all__ = ["ViewError", "Renderer", "offscreen_context", "shader_source", "rende
 
 #: close-up samples per pixel allowed with ``--lod fibres`` (the reference level at any distance)
 MAX_SAMPLES_FIBRES = 64
+#: the topology map's texture unit: above the units a table's upload binds (0 and 1 for a dense table)
+MAP_UNIT = 7
 _MODELS = {"banks1994": 0, "poulin1990": 1, "hast2006": 2}
 
 
@@ -122,7 +124,7 @@ class Renderer:
         from fibertab.topology import _max_climbs
 
         return {
-            "u_model": _MODELS[m.model], "u_use_map": int(m.uses_map), "u_map": 2,
+            "u_model": _MODELS[m.model], "u_use_map": int(m.uses_map), "u_map": MAP_UNIT,
             "u_map_repeat": s.map_repeat, "u_map_strength": s.map_strength,
             "u_surface": 0 if self.mesh.kind == "torus" else 1, "u_torus_R": 5.0 / 3.0,
             "u_climbs": _max_climbs(5.0 / 3.0), "u_topology": 0 if s.topology == "geometric" else 1,
@@ -152,12 +154,12 @@ class Renderer:
             self._set(self.baseline, common | {"u_exponent": 20.0})
             self.vao_baseline.render()
             return
-        self.map.use(location=2)
+        self.map.use(location=MAP_UNIT)
         halves = [(0, 0, w, h)] if s.split is None else [(0, 0, w // 2, h), (w // 2, 0, w - w // 2, h)]
         for mode, box in zip(s.modes, halves):
             if s.split is not None:
                 ctx.scissor = box
-            self.gpu[MODES[mode].model].bind(self.program, data_unit=0, axes_unit=1)
+            self.gpu[MODES[mode].model].bind(self.program)  # the table's own units and ft_* uniforms
             self._set(self.program, common | self._mode_uniforms(s, mode))
             self.vao.render()
         ctx.scissor = None
