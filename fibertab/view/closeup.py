@@ -23,7 +23,6 @@ has no close-up level: the viewer shades it from its table at every distance.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from typing import Any
 
