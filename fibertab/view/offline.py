@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from fibertab.errors import ParameterError
 from fibertab.topology import climb, torus_compression
 from fibertab.view.closeup import CLOSEUP_MODELS, intensities, profile, tile_shift
+from fibertab.view.scene import ring_fibres
 
 __all__ = ["torus_tiles", "CloseupShader"]
 
@@ -34,6 +35,7 @@ def torus_tiles(hits: Any, fibres: float, model: str = "hast2006") -> tuple[Arra
     and its fibres do not climb (``fibres`` tiles around the ring)."""
     if not (math.isfinite(fibres) and fibres >= 2.0):
         raise ParameterError(f"the torus needs at least 2 fibres; got {fibres}")
+    fibres = ring_fibres(fibres)
     torus, cam = hits.torus, hits.camera
     u, v = hits.u, hits.v
     k, _ = climb(torus_compression(v, torus.R / torus.r), torus.R / torus.r)

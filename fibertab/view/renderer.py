@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fibertab.errors import FibertabError, ParameterError
-from fibertab.view.scene import MODES, Camera, Mesh, ViewSettings
+from fibertab.view.scene import MODES, Camera, Mesh, ViewSettings, ring_fibres
 
 __all__ = ["ViewError", "Renderer", "offscreen_context", "shader_source", "render_image", "benchmark",
            "BenchRow", "MAX_SAMPLES_FIBRES"]
@@ -128,7 +128,7 @@ class Renderer:
             "u_map_repeat": s.map_repeat, "u_map_strength": s.map_strength,
             "u_surface": 0 if self.mesh.kind == "torus" else 1, "u_torus_R": 5.0 / 3.0,
             "u_climbs": _max_climbs(5.0 / 3.0), "u_topology": 0 if s.topology == "geometric" else 1,
-            "u_height": s.height_math, "u_fibres": s.fibres,
+            "u_height": s.height_math, "u_fibres": ring_fibres(s.fibres) if self.mesh.kind == "torus" else s.fibres,
             "u_lod": {"auto": 0, "fibres": 1, "table": 2}[s.lod if self.mesh.has_uv else "table"],
             "u_lod_near": s.lod_near, "u_lod_far": s.lod_far, "u_samples_per_tile": s.samples_per_tile,
             "u_max_samples": max_samples, "u_exponent": float(p.get("exponent", 20.0)),

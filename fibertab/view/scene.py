@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from fibertab.errors import FibertabError, ParameterError
 from fibertab.topology import TORUS_MAPPINGS, TORUS_RADIUS_RATIO
 
-__all__ = ["MeshFileError", "Mesh", "torus_mesh", "load_mesh", "MESH_SUFFIXES", "MODES", "Mode", "LODS",
+__all__ = ["ring_fibres", "MeshFileError", "Mesh", "torus_mesh", "load_mesh", "MESH_SUFFIXES", "MODES", "Mode", "LODS",
            "Camera", "ViewSettings", "DEFAULT_LIGHTS"]
 
 Array = NDArray[np.float64]
@@ -104,6 +104,12 @@ def torus_mesh(segments: int = 384, rings: int = 192, R: float = TORUS_RADIUS_RA
     quads = np.stack([a, b, b + 1, a, b + 1, a + 1], axis=-1).reshape(-1, 3)
     return Mesh(pos.reshape(-1, 3), nrm.reshape(-1, 3), tan.reshape(-1, 3), uv.reshape(-1, 2),
                 quads.astype(np.int32), "torus", "torus")
+
+
+def ring_fibres(fibres: float) -> float:
+    """The fibres around the torus, rounded to a multiple of 8: then the tiles close around the ring
+    at every climb (N/2, N/4 tiles for k = 0, 1), so no seam runs along u = 0."""
+    return float(max(8, 8 * round(fibres / 8.0)))
 
 
 # --- mesh files -----------------------------------------------------------------------------------
