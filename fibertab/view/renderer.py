@@ -222,17 +222,21 @@ class BenchRow:
     ratio: float
 
 
-def _frame_ms(renderer: Renderer, s: ViewSettings, fbo: Any, frames: int, baseline: bool) -> float:
+def _frames_ms(renderer: Renderer, passes: Sequence[tuple[ViewSettings, bool]], fbo: Any, frames: int) -> list[float]:
+    """Median milliseconds per frame of each (settings, baseline) pass, timed round-robin: one frame of
+    each pass per round, so that a change in the machine's load (shared cores) hits every pass alike."""
     ctx = renderer.ctx
-    renderer.draw(s, fbo, baseline=baseline)  # warm-up: compiles the draw's state
-    ctx.finish()
-    times = []
-    for _ in range(frames):
-        t0 = time.perf_counter()
+    for s, baseline in passes:  # warm-up: compiles each draw's state
         renderer.draw(s, fbo, baseline=baseline)
-        ctx.finish()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+    ctx.finish()
+    times: list[list[float]] = [[] for _ in passes]
+    for _ in range(frames):
+        for k, (s, baseline) in enumerate(passes):
+            t0 = time.perf_counter()
+            renderer.draw(s, fbo, baseline=baseline)
+            ctx.finish()
+            times[k].append(time.perf_counter() - t0)
+    return [1e3 * float(np.median(t)) for t in times]
 
 
 def benchmark(renderer: Renderer, s: ViewSettings, *, frames: int = 5,
@@ -244,6 +248,7 @@ def benchmark(renderer: Renderer, s: ViewSettings, *, frames: int = 5,
     and the "+ map" mode with the automatic level. Then the "+ map" mode, table and automatic
     level, at the distances where a tile (two fibres) on the outer equator spans 8 pixels (the
     close-up level covers the torus but for its inner side) and 1 pixel (the table everywhere).
+    The passes of one distance are timed round-robin (:func:`_frames_ms`).
     """
     if frames < 1:
         raise ParameterError("the benchmark needs at least one frame")
@@ -253,13 +258,15 @@ def benchmark(renderer: Renderer, s: ViewSettings, *, frames: int = 5,
     places = [(c.distance, ""), (closeup_distance(s, 8.0), ", tile 8 px"), (closeup_distance(s, 1.0), ", tile 1 px")]
     for i, (distance, where) in enumerate(places):
         sd = s.with_(camera=Camera(distance, c.azimuth, c.elevation, c.fov), split=None)
-        base = _frame_ms(renderer, sd, fbo, frames, True)
-        rows.append(BenchRow(f"blinn-phong{where}", "-", "-", distance, base, 1.0))
+        names = [(f"blinn-phong{where}", "-", "-")]
+        passes = [(sd, True)]
         for mode in (modes if i == 0 else ("hast2006+map",)):
-            ms = _frame_ms(renderer, sd.with_(mode=mode, lod="table"), fbo, frames, False)
-            rows.append(BenchRow(f"{mode} (table){where}", mode, "table", distance, ms, ms / base))
-        ms = _frame_ms(renderer, sd.with_(mode="hast2006+map", lod="auto"), fbo, frames, False)
-        rows.append(BenchRow(f"hast2006+map (auto){where}", "hast2006+map", "auto", distance, ms, ms / base))
+            names.append((f"{mode} (table){where}", mode, "table"))
+            passes.append((sd.with_(mode=mode, lod="table"), False))
+        names.append((f"hast2006+map (auto){where}", "hast2006+map", "auto"))
+        passes.append((sd.with_(mode="hast2006+map", lod="auto"), False))
+        ms = _frames_ms(renderer, passes, fbo, frames)
+        rows += [BenchRow(n, m, lod, distance, t, t / ms[0]) for (n, m, lod), t in zip(names, ms)]
     for a in fbo.color_attachments:
         a.release()
     fbo.release()
