@@ -320,3 +320,12 @@ def test_ply_and_stl_meshes(tmp_path) -> None:
     assert not stl.has_uv
     with pytest.raises(sc.MeshFileError, match="a mesh is .obj, .ply, .stl"):
         sc.load_mesh(tmp_path / "q.txt")
+
+
+def test_frame_time_text() -> None:
+    from fibertab.view.app import text_bitmap
+
+    one, eight = text_bitmap("1"), text_bitmap("8")
+    assert one.shape == eight.shape == (2 * 11, 2 * 9)  # 5 x 7 glyphs, a 2-pixel margin, twice the size
+    assert (eight > 0).sum() > (one > 0).sum() > 0
+    assert text_bitmap("12.5 ms").shape[1] == 2 * (7 * 6 - 1 + 4)

@@ -77,7 +77,8 @@ CHILD = textwrap.dedent(r'''
         img = app.screen().astype(float)
         out[name] = {"mode": s.mode, "split": s.split, "lod": s.lod, "distance": s.camera.distance,
                      "azimuth": s.camera.azimuth, "light": list(s.lights[0]), "title_ms": app.frame_ms,
-                     "lit": float((np.abs(img - img[0, 0]).sum(axis=2) > 10).mean()), "mean": float(img.mean())}
+                     "lit": float((np.abs(img - img[-1, -1]).sum(axis=2) > 10).mean()), "mean": float(img.mean()),
+                     "hud": float((img[4:22, 4:60].min(axis=2) > 200).mean())}
         np.save(sys.argv[1] + f"/{name}.npy", img)
 
     move(100, 75)   # the pointer in the window: it has the keyboard focus (no window manager)
@@ -121,8 +122,9 @@ def test_window_controls_under_xvfb(tmp_path) -> None:
     # S: the next mode on the right half only
     assert st["split"]["split"] == "poulin1990"
     left, right = slice(0, 95), slice(105, 200)
-    assert np.abs(img["split"][:, left] - img["banks"][:, left]).max() == 0
-    assert np.abs(img["split"][:, right] - img["banks"][:, right]).max() > 20
+    below_hud = slice(30, 150)  # the frame time's digits change from frame to frame
+    assert np.abs(img["split"][below_hud, left] - img["banks"][below_hud, left]).max() == 0
+    assert np.abs(img["split"][below_hud, right] - img["banks"][below_hud, right]).max() > 20
     assert st["unsplit"]["split"] is None
     # right drag moves light 1 (to the right, in view space), and the shading follows
     assert st["light"]["light"][0] > st["start"]["light"][0] + 0.3
@@ -133,4 +135,5 @@ def test_window_controls_under_xvfb(tmp_path) -> None:
     assert st["zoom_out"]["lit"] < 0.8 * st["orbit"]["lit"]
     assert st["lod"]["lod"] == "auto"
     assert st["start"]["title_ms"] > 0.0
+    assert st["start"]["hud"] > 0.05  # the frame time's white digits in the top-left corner
     assert st["closed"]

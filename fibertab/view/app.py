@@ -4,8 +4,8 @@ glfw rather than moderngl-window: the viewer needs one window, its input callbac
 which glfw (a maintained binding of the GLFW C library, wheels with the library inside for
 Linux, macOS and Windows) gives directly; moderngl-window's resource system, timers and
 camera classes would sit unused. The frame time (GPU work included: the loop finishes each
-frame before timing it) is shown in the window's title bar, with the mode, the level of detail
-and the distance.
+frame before timing it) is drawn on the frame's top-left corner, and shown in the window's title
+bar with the mode, the level of detail and the distance.
 
 Controls (also in ``fibertab view -h``):
 
@@ -37,9 +37,93 @@ from numpy.typing import NDArray
 from fibertab.view.renderer import Renderer, ViewError
 from fibertab.view.scene import LODS, MODES, Camera, Mesh, ViewSettings
 
-__all__ = ["App", "run"]
+__all__ = ["App", "run", "text_bitmap"]
 
 _ORDER = tuple(MODES)
+
+
+#: a 5 x 7 pixel font for the frame-time overlay: each glyph's rows, top first, '#' lit
+_GLYPHS = {
+    "0": (".###.", "#...#", "#..##", "#.#.#", "##..#", "#...#", ".###."),
+    "1": ("..#..", ".##..", "..#..", "..#..", "..#..", "..#..", ".###."),
+    "2": (".###.", "#...#", "....#", "...#.", "..#..", ".#...", "#####"),
+    "3": ("#####", "...#.", "..#..", "...#.", "....#", "#...#", ".###."),
+    "4": ("...#.", "..##.", ".#.#.", "#..#.", "#####", "...#.", "...#."),
+    "5": ("#####", "#....", "####.", "....#", "....#", "#...#", ".###."),
+    "6": ("..##.", ".#...", "#....", "####.", "#...#", "#...#", ".###."),
+    "7": ("#####", "....#", "...#.", "..#..", ".#...", ".#...", ".#..."),
+    "8": (".###.", "#...#", "#...#", ".###.", "#...#", "#...#", ".###."),
+    "9": (".###.", "#...#", "#...#", ".####", "....#", "...#.", ".##.."),
+    ".": (".....", ".....", ".....", ".....", ".....", ".##..", ".##.."),
+    "m": (".....", ".....", "##.#.", "#.#.#", "#.#.#", "#...#", "#...#"),
+    "s": (".....", ".....", ".####", "#....", ".###.", "....#", "####."),
+    " ": (".....",) * 7,
+}
+
+
+def text_bitmap(text: str, scale: int = 2) -> NDArray[np.uint8]:
+    """``text`` (digits, '.', 'm', 's', ' ') as an 8-bit mask ``[rows, columns]``, top row first, ``scale`` x."""
+    cells = [np.array([[c == "#" for c in row] for row in _GLYPHS[ch]], dtype=np.uint8) for ch in text]
+    gap = np.zeros((7, 1), dtype=np.uint8)
+    img = np.concatenate([x for c in cells for x in (c, gap)][:-1], axis=1) * 255
+    img = np.pad(img, 2)
+    return np.kron(img, np.ones((scale, scale), dtype=np.uint8))
+
+
+class _Hud:
+    """The frame time drawn on the frame, at its top-left corner (white text on a dark box)."""
+
+    VS = """#version 330 core
+in vec2 in_pos;
+out vec2 v_uv;
+uniform vec4 u_box;   // x0, y0, x1, y1 in NDC
+void main() {
+    v_uv = vec2(in_pos.x, 1.0 - in_pos.y);
+    gl_Position = vec4(mix(u_box.xy, u_box.zw, in_pos), 0.0, 1.0);
+}"""
+    FS = """#version 330 core
+in vec2 v_uv;
+out vec4 frag;
+uniform sampler2D u_text;
+void main() {
+    float a = texture(u_text, v_uv).r;
+    frag = vec4(mix(vec3(0.0), vec3(1.0), a), 0.75 + 0.25 * a);
+}"""
+
+    def __init__(self, ctx: Any) -> None:
+        self.ctx = ctx
+        self.prog = ctx.program(vertex_shader=self.VS, fragment_shader=self.FS)
+        quad = np.array([0, 0, 1, 0, 0, 1, 1, 1], dtype=np.float32)
+        self.vbo = ctx.buffer(quad.tobytes())
+        self.vao = ctx.vertex_array(self.prog, [(self.vbo, "2f", "in_pos")])
+        self.tex: Any = None
+        self.text = ""
+
+    def draw(self, text: str, width: int, height: int) -> None:
+        ctx = self.ctx
+        if text != self.text:
+            img = text_bitmap(text)
+            if self.tex is not None:
+                self.tex.release()
+            self.tex = ctx.texture((img.shape[1], img.shape[0]), 1, np.ascontiguousarray(img).tobytes())
+            self.tex.filter = (ctx.NEAREST, ctx.NEAREST)
+            self.text = text
+        h, w = self.tex.height, self.tex.width
+        x0, y1 = -1.0 + 2.0 * 4 / width, 1.0 - 2.0 * 4 / height
+        box = (x0, y1 - 2.0 * h / height, x0 + 2.0 * w / width, y1)
+        self.prog["u_box"].value = box
+        self.tex.use(location=0)
+        self.prog["u_text"].value = 0
+        ctx.disable(ctx.DEPTH_TEST)
+        ctx.enable(ctx.BLEND)
+        ctx.blend_func = ctx.SRC_ALPHA, ctx.ONE_MINUS_SRC_ALPHA
+        self.vao.render(mode=ctx.TRIANGLE_STRIP)
+        ctx.disable(ctx.BLEND)
+
+    def release(self) -> None:
+        for x in (self.tex, self.vao, self.vbo, self.prog):
+            if x is not None:
+                x.release()
 
 
 class App:
@@ -68,6 +152,7 @@ class App:
         self.glfw = glfw
         self.ctx = moderngl.create_context(require=330)
         self.renderer = Renderer(self.ctx, mesh, tables, texels)
+        self.hud = _Hud(self.ctx)
         self.settings = settings
         self.frame_ms = 0.0
         self._drag: tuple[int, float, float, bool] | None = None
@@ -154,6 +239,8 @@ class App:
         self.ctx.finish()
         self.frame_ms = 1e3 * (time.perf_counter() - t0)
         s = self.settings
+        w, h = self.ctx.screen.size
+        self.hud.draw(f"{self.frame_ms:.1f} ms", w, h)  # this frame's time, on it
         modes = s.mode if s.split is None else f"{s.mode} | {s.split}"
         glfw.set_window_title(self.window, f"fibertab view: {modes}, lod {s.lod}, distance {s.camera.distance:.1f}, "
                                            f"{self.frame_ms:.1f} ms/frame")
@@ -167,6 +254,7 @@ class App:
         return np.frombuffer(raw, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
 
     def close(self) -> None:
+        self.hud.release()
         self.renderer.release()
         self.glfw.destroy_window(self.window)
         self.glfw.terminate()
