@@ -79,8 +79,9 @@ def gl_scene():
         ctx = vr.offscreen_context()
     except vr.ViewError as exc:
         pytest.skip(f"no headless OpenGL: {exc}")
-    # 17 heights: the table's linear interpolation in H stays below 0.1 % in the torus' mean (9: 0.6 %)
-    tabs = rd.export_tables(20.0, resolution=24, heights=17)
+    # 17 heights: the table's linear interpolation in H stays below 0.1 % in the torus' mean (9: 0.6 %);
+    # 32 angles: its angular interpolation stays below the 1 % that the no-seam test asks over blocks
+    tabs = rd.export_tables(20.0, resolution=32, heights=17)
     tables = {m: from_tabulated(t) for m, t in tabs.items()}
     r = vr.Renderer(ctx, sc.torus_mesh(), tables, fibrous_map())
     yield r, sc, vr
@@ -98,7 +99,8 @@ def test_no_seam_fibres_box_filtered_match_the_table(gl_scene, mode: str) -> Non
 
     The mean over the torus agrees to 0.3 % (no bias between the levels). Pixel by pixel the
     box covers a whole number of tiles only by chance: the partial tile at its edge leaves a
-    residual that falls as 1/(tiles per box), shown by 2x2 and 4x4 blocks of pixels."""
+    residual that falls with the tiles per box, shown by 2x2 and 4x4 blocks of pixels, where the
+    1 % holds (MODEL.md §14)."""
     r, sc, vr = gl_scene
     base = sc.ViewSettings(width=128, height=96, fibres=1024, mode=mode)
     s = base.with_(camera=sc.Camera(vr.closeup_distance(base, 0.5)))  # 0.5 pixels a tile: 4 fibres a pixel
@@ -114,15 +116,15 @@ def test_no_seam_fibres_box_filtered_match_the_table(gl_scene, mode: str) -> Non
         errors.append(float(np.sqrt(np.mean((a - t) ** 2)) / np.sqrt(np.mean(t ** 2))))
         if b == 1:
             assert a.mean() == pytest.approx(t.mean(), rel=3e-3)
-    assert errors[0] < 0.03
+    assert errors[0] < 0.03  # measured 1.2 % (poulin1990) and 2.4 % (hast2006+map)
     assert errors[2] < errors[1] < errors[0]
-    assert errors[2] < 0.013
+    assert errors[2] < 0.01  # 4x4 pixels, 16 fibres a side: measured 0.5 % and 0.8 %
 
 
 def test_no_popping_auto_matches_the_table_in_the_mean(gl_scene) -> None:
     """--lod auto against --lod table in mean radiance over the torus at 8 distances across the transition."""
     r, sc, vr = gl_scene
-    base = sc.ViewSettings(width=160, height=120, fibres=512, mode="hast2006+map")
+    base = sc.ViewSettings(width=128, height=96, fibres=512, mode="hast2006+map")
     fractions = []
     for ppt in (1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 8.0):  # pixels a tile at the outer equator
         s = base.with_(camera=sc.Camera(vr.closeup_distance(base, ppt)))
