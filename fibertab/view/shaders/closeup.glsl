@@ -22,7 +22,7 @@ struct CuProfile {
 CuProfile cu_hast(float H)
 {
     H = clamp(H, 0.0, 1.7320508075688772);
-    float a = 2.0 * cos(asin(0.5 * H));
+    float a = sqrt(4.0 - H * H);    // 2 cos(beta) with H = 2 sin(beta), without trigonometry
     return CuProfile(vec2(0.0), vec2(a, H), 2, 2.0 * a, false, H + 2.0, -1.0);
 }
 
@@ -71,12 +71,13 @@ vec2 cu_sample(float x, vec3 L, vec3 V, CuProfile p, float exponent, int blinn, 
 {
     if (!(L.z > 0.0) || !(V.z > 0.0))
         return vec2(0.0);
-    float phi_e = atan(V.y, V.z);
-    float phi_l = atan(L.y, L.z);
+    // the 2-D directions u_V = (sin phi_E, cos phi_E) and u_L, without trigonometry (exact in float32)
+    vec2 uv = normalize(V.yz);
+    vec2 ul = normalize(L.yz);
     // the visible point: down the viewing ray from (x, y0)
     vec2 o = vec2(x, p.y0);
-    vec2 dv = -vec2(sin(phi_e), cos(phi_e));
-    float span = min((p.y0 - p.bottom) * abs(tan(phi_e)), float(CU_MAX_TILES) * p.period);
+    vec2 dv = -uv;
+    float span = min((p.y0 - p.bottom) * abs(uv.x / uv.y), float(CU_MAX_TILES) * p.period);
     vec2 centre;
     float t = cu_hit(o, dv, p, span, centre);
     vec3 n;
@@ -93,10 +94,9 @@ vec2 cu_sample(float x, vec3 L, vec3 V, CuProfile p, float exponent, int blinn, 
         return vec2(0.0);   // through a contact point: measure zero
     }
     // lit: facing u_L and the shadow ray misses every circle
-    vec2 ul = vec2(sin(phi_l), cos(phi_l));
     if (dot(n.yz, ul) <= 0.0)
         return vec2(0.0);
-    float span_l = min(max(p.y0 - hit.y, 0.0) * abs(tan(phi_l)), float(CU_MAX_TILES) * p.period);
+    float span_l = min(max(p.y0 - hit.y, 0.0) * abs(ul.x / ul.y), float(CU_MAX_TILES) * p.period);
     vec2 unused;
     if (cu_hit(hit, ul, p, span_l, unused) < 1e29)
         return vec2(0.0);
