@@ -130,7 +130,8 @@ def test_window_controls_under_xvfb(tmp_path) -> None:
     assert st["light"]["light"][0] > st["start"]["light"][0] + 0.3
     assert np.abs(img["light"] - img["start"]).max() > 20
     # left drag orbits; the wheel (button 5: down) zooms out, so the torus covers less of the frame
-    assert st["orbit"]["azimuth"] != st["light"]["azimuth"]
+    assert st["orbit"]["azimuth"] < st["light"]["azimuth"] - 5.0  # dragged right: the camera turns
+    assert np.abs(img["orbit"][30:] - img["light"][30:]).max() > 20
     assert st["zoom_out"]["distance"] > 1.5 * st["orbit"]["distance"]
     assert st["zoom_out"]["lit"] < 0.8 * st["orbit"]["lit"]
     assert st["lod"]["lod"] == "auto"
