@@ -11,7 +11,7 @@ from typing import Any
 import click
 
 from fibertab.errors import FibertabError, ParameterError
-from fibertab_cli.common import CONTEXT, Phases, check_output, fail, require
+from fibertab_cli.common import CONTEXT, Phases, check_output, check_size, fail, require
 
 #: the tables exported in memory by default: small enough to start in a few seconds on two cores
 DEFAULT_RESOLUTION = 24
@@ -93,13 +93,14 @@ def has_display() -> bool:
 @click.option("--frames", type=click.IntRange(1, 1000), default=5, show_default=True, help="Frames per benchmark row.")
 @click.option("--device", metavar="SPEC", help="OpenCL device for the tables exported in memory.")
 @click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file.")
+@click.option("--force-size", is_flag=True, help="Render even if the image needs more memory than is available.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def command(offscreen: bool, output: Path | None, size: str | None, mode: str, split: str | None, lod: str,
             distances: tuple[float, ...], elevation: float, azimuth: float, fibres: float, table_paths: tuple[Path, ...],
             exponent: float, resolution: int, heights: int, mesh_path: Path | None, tangent_axis: str | None,
             height: float, topology: str, map_image: Path | None, map_seed: int | None, map_strength: float,
             lights: tuple[str, ...], exposure: float, benchmark: bool, frames: int, device: str | None,
-            force: bool, quiet: bool) -> None:
+            force: bool, force_size: bool, quiet: bool) -> None:
     """Show the poster's fibre-wound torus (or a mesh) shaded from tables, in real time.
 
     The four methods of the poster switch live, two of them side by side with --split; close up
@@ -147,6 +148,9 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
         raise fail(exc) from None
     if offscreen and output is not None:
         check_output(output, force, "-o", suffixes=(".png", ".exr"), what="the image")
+        # per pixel: the float32 RGBA target, its depth, the read-back copy and the RGB image (and its PNG)
+        check_size(len(cameras) * w * h * 56 + (256 << 20), f"an image of {len(cameras)} x {w}x{h} pixels",
+                   "try a smaller --size", force_size)
     if not offscreen and not has_display():
         raise click.ClickException("no display to open a window on (DISPLAY is not set); use --offscreen -o FILE "
                                    "to render an image, or --offscreen --benchmark")
