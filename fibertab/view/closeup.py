@@ -3,7 +3,7 @@
 This is the reference the viewer's shader (``shaders/closeup.glsl``) follows line by line. A
 sample is a position ``x`` across the local tile of the profile (MODEL.md §4–§5: the low and the
 high fibre of Hast's tile at height H, or one Poulin–Fournier cylinder on its floor), in units of
-the fibre radius. The macro surface lies at one radius above the top of the profile, ``y0``; from (x, y0) the
+the fibre radius. The macro surface lies just above the top of the profile, at ``y0``; from (x, y0) the
 viewing ray runs down along −û_V in the cross-section (MODEL.md §1.3: the cylinders are infinite
 along T, so the 2-D ray test is exact), the first circle or floor it meets is the visible point,
 and a shadow ray from there along û_L decides whether that point is lit. There the fibre normal is
@@ -39,6 +39,8 @@ Array = NDArray[np.float64]
 #: the models that have a cross-section (Banks' fast method has none)
 CLOSEUP_MODELS = ("poulin1990", "hast2006")
 _EPS = 1e-6
+#: the viewing rays start this far (radii) above the profile's top
+LIFT = 1e-3
 #: rays are followed across at most this many tiles (grazing rays: ~ tan φ · depth / P)
 _MAX_TILES = 32
 
@@ -55,8 +57,8 @@ class Profile:
 
     @property
     def y0(self) -> Any:
-        """Where the viewing rays start: one radius above the profile's top (strictly above every circle)."""
-        return functools.reduce(np.maximum, [np.asarray(c[1], dtype=np.float64) for c in self.centres]) + 2.0
+        """Where the viewing rays start: just above the profile's top (by ``LIFT``, strictly above every circle)."""
+        return functools.reduce(np.maximum, [np.asarray(c[1], dtype=np.float64) for c in self.centres]) + 1.0 + LIFT
 
     @property
     def bottom(self) -> Any:

@@ -109,19 +109,18 @@ void main()
     mat3 m = ft_tbn(T, N);
     vec3 V_f = m * V;
     vec3 c = u_ambient * u_kd;
-    for (int i = 0; i < 2; ++i) {
-        if (u_light_on[i] == 0.0)
-            continue;
-        vec3 L = u_light_dir[i];
-        vec3 near = vec3(0.0);
-        vec3 far = vec3(0.0);
-        if (t < 1.0) {
-            vec2 ds = cu_footprint(xi, w, count, m * L, V_f, prof, u_exponent, u_blinn, u_spec_cos);
-            near = u_kd * (FT_INV_PI * ds.x) + u_ks * ds.y;
+    vec2 on = vec2(u_light_on[0], u_light_on[1]);
+    if (t < 1.0) {      // the close-up: one viewing ray per sample, shared by both lights
+        vec4 ds = cu_footprint2(xi, w, count, m * u_light_dir[0], m * u_light_dir[1], on, V_f, prof,
+                                u_exponent, u_blinn, u_spec_cos);
+        vec3 near = on.x * (u_kd * (FT_INV_PI * ds.x) + u_ks * ds.y) + on.y * (u_kd * (FT_INV_PI * ds.z) + u_ks * ds.w);
+        c += (1.0 - t) * u_irradiance * near;
+    }
+    if (t > 0.0) {      // the table, through the include
+        for (int i = 0; i < 2; ++i) {
+            if (u_light_on[i] != 0.0)
+                c += t * u_light_on[i] * u_irradiance * ft_shade_world(u_light_dir[i], V, T, N, H, u_kd, u_ks);
         }
-        if (t > 0.0)
-            far = ft_shade_world(L, V, T, N, H, u_kd, u_ks);
-        c += u_light_on[i] * u_irradiance * mix(near, far, t);
     }
     if (u_encode == 1) {
         c = clamp(c * u_exposure, 0.0, 1.0);
