@@ -41,11 +41,11 @@ float cu_hit(vec2 o, vec2 dir, CuProfile p, float span, out vec2 centre)
     float best = 1e30;
     centre = vec2(0.0);
     float reach = o.x + span * sign(dir.x);
-    int lo = int(floor((min(o.x, reach) - 1.0 - p.period) / p.period));
-    int hi = int(ceil((max(o.x, reach) + 1.0) / p.period));
+    float right = max(p.c0.x, p.c1.x);   // tile k's circles lie in x in [kP - 1, kP + right + 1]
+    int lo = int(floor((min(o.x, reach) - right - 1.0) / p.period));
+    int hi = int(floor((max(o.x, reach) + 1.0) / p.period));
     int n = min(hi - lo, 2 * CU_MAX_TILES);
     bool forward = dir.x >= 0.0;
-    float right = max(p.c0.x, p.c1.x);   // the tile's circles lie in x in [kP - 1, kP + right + 1]
     for (int i = 0; i <= n; ++i) {
         int k = forward ? lo + i : hi - i;
         float x0 = float(k) * p.period;
@@ -73,8 +73,9 @@ float cu_hit(vec2 o, vec2 dir, CuProfile p, float span, out vec2 centre)
 bool cu_blocked(vec2 o, vec2 dir, CuProfile p, float span)
 {
     float reach = o.x + span * sign(dir.x);
-    int lo = int(floor((min(o.x, reach) - 1.0 - p.period) / p.period));
-    int hi = int(ceil((max(o.x, reach) + 1.0) / p.period));
+    float right = max(p.c0.x, p.c1.x);
+    int lo = int(floor((min(o.x, reach) - right - 1.0) / p.period));
+    int hi = int(floor((max(o.x, reach) + 1.0) / p.period));
     int n = min(hi - lo, 2 * CU_MAX_TILES);
     for (int i = 0; i <= n; ++i) {
         float x0 = float(lo + i) * p.period;
