@@ -121,7 +121,7 @@ def test_map_image_and_topology_change_only_their_rows(run, tmp_path):
     (["--diffuse", "1,-1,0"], 2, "diffuse"),
     (["--map-repeat", "1.5,1"], 2, "whole numbers"),
     (["--map-seed", "3", "--map", "{png}"], 2, "--map-seed"),
-    (["--map", "{missing}"], 2, "does not exist"),
+    (["--map", "{missing}"], 1, "does not exist"),
     (["--map", "{bad}"], 1, "not an image"),
     (["-n", "30", "-t", "{table}"], 2, "differs from the given table"),
     (["-t", "{flat}"], 2, "4-D hast2006"),
@@ -163,7 +163,7 @@ def test_the_linear_image_is_written_only_when_asked_and_a_table_beside_is_kept(
 ])
 def test_output_names_that_say_another_format_are_refused(run, tmp_path, args, message):
     r = run("render", *[a.replace("{tmp}", str(tmp_path)) for a in args], *TINY)
-    assert r.exit_code == 2 and message in r.output and "--force" in r.output
+    assert r.exit_code == 2 and message in r.output and "--any-suffix" in r.output
     assert not list(tmp_path.iterdir())
 
 
