@@ -168,6 +168,8 @@ def _cli():
     (["--offscreen", "-o", "x.png", "--map", "map.png"], "'map.png' is not an image Pillow can read", 1),
     (["--offscreen", "-o", "x.png", "--mesh", "flat.obj"], "'flat.obj' has no vertex normals", 1),
     (["--offscreen"], "--offscreen needs -o FILE", 2),
+    (["--offscreen", "-o", "x.png", "--exposure", "0"], "--exposure takes 'auto' or a number > 0", 2),
+    (["--offscreen", "-o", "x.jpg"], "the image is .png or .exr", 2),
     (["--benchmark"], "--benchmark needs --offscreen", 2),
 ])
 def test_bad_input_is_one_line(tmp_path, monkeypatch, args, message, code) -> None:
@@ -204,6 +206,10 @@ def test_offscreen_png_and_exr(tmp_path) -> None:
     assert img.shape == (64, 96, 3)
     lum = img.astype(int).sum(axis=2)
     assert lum.max() > lum[0, 0] + 100 and (lum > lum[0, 0] + 30).mean() > 0.2  # the torus, on the background
+    auto = tmp_path / "auto.png"
+    res = CliRunner().invoke(_cli(), [*common, "-o", str(auto), "--exposure", "auto"])
+    assert res.exit_code == 0, res.output
+    assert 240 <= np.asarray(Image.open(auto)).max() <= 250  # the brightest pixel at 0.95: sRGB 248
     res = CliRunner().invoke(_cli(), [*common, "-o", str(exr), "--mode", "banks1994", "--lod", "table"])
     assert res.exit_code == 0, res.output
     r = OpenEXR.File(str(exr), separate_channels=True).channels()["R"].pixels

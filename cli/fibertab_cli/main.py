@@ -29,7 +29,7 @@ def cli() -> None:
 
     \b
     Options mean the same in every command that has them (where a command differs, its line says so):
-      -o, --output FILE        the file written (export's table, render's figure, plot's PNG);
+      -o, --output FILE        the file written (export's table, render's figure, plot's PNG, view's image);
                                sweep: -o FOLDER, the folder of the tables and their manifest
       -f, --force              replace an existing output file; sweep has none: it skips the tables
                                its manifest verifies and rewrites the others
@@ -47,6 +47,14 @@ def cli() -> None:
       --quantity Q             intensity or brdf: what a table holds (export) or a model shows (plot)
       --chunk CELLS            table cells per kernel launch (export; sweep: on the workers)
       --json                   machine-readable output on stdout
+      -t, --table FILE         a table to shade with, repeated for several models (render, view)
+      -l, --light X,Y,Z        a light direction in view space, x right, y up, z to the viewer (render, view)
+      --elevation DEG          the camera's elevation above the torus' plane (render, view)
+      --exposure auto|NUMBER   the scale of the shown radiance; auto: the brightest pixel just below white
+      --topology MAPPING       H_math on the torus: geometric (MODEL.md §6.2) or linear (render, view)
+      --map IMAGE              a greyscale topology map (render, view)
+      --map-seed N             the seed of the built-in topology map (render, view)
+      --fibres N               fibres around the torus' outer equator (render --closeup, view)
     Counts of an export's axes are --theta-l-samples, --phi-l-samples, --theta-v-samples and
     --phi-e-samples (theta_l_samples … in a sweep plan): theta-l alone is always an angle.
     Errors are one line. Usage errors (what the command line says: an unknown option, a bad

@@ -42,13 +42,26 @@ def parse_size(text: str) -> tuple[int, int]:
     return size
 
 
+def parse_exposure(text: str) -> float | None:
+    """--exposure: None for auto, else a number > 0."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0.0):
+        raise ParameterError(f"--exposure takes 'auto' or a number > 0; got {text!r}")
+    return value
+
+
 def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 @click.command("view", context_settings=CONTEXT)
 @click.option("--offscreen", is_flag=True, help="Render without a window (EGL): write -o FILE, or --benchmark.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
               help="With --offscreen: the image, .png (exposed, sRGB) or .exr (linear radiance, float32).")
 @click.option("--size", default=None, metavar="WxH",
               help="Image or window size in pixels.  [default: 1280x720; --benchmark: 1920x1080]")
@@ -88,7 +101,9 @@ def has_display() -> bool:
               help="Scale of the map's offset: H + strength·(0.5 b − 0.25), clamped to [0, √3].")
 @click.option("-l", "--light", "lights", multiple=True, metavar="X,Y,Z",
               help="A light direction in view space (x right, y up, z towards the viewer); at most two.")
-@click.option("--exposure", type=float, default=2.0, show_default=True, help="Scale of the displayed radiance (PNG, window).")
+@click.option("--exposure", default="2", show_default=True, metavar="auto|NUMBER",
+              help="Scale of the displayed radiance (PNG, window; not the EXR); auto: the brightest pixel of the "
+                   "image just below white (in a window: 2).")
 @click.option("--benchmark", is_flag=True, help="With --offscreen: frame times of every mode against a Blinn–Phong pass.")
 @click.option("--frames", type=click.IntRange(1, 1000), default=5, show_default=True, help="Frames per benchmark row.")
 @click.option("--device", metavar="SPEC", help="OpenCL device for the tables exported in memory.")
@@ -100,7 +115,7 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
             distances: tuple[float, ...], elevation: float, azimuth: float, fibres: float, table_paths: tuple[Path, ...],
             exponent: float, resolution: int, heights: int, mesh_path: Path | None, tangent_axis: str | None,
             height: float, topology: str, map_image: Path | None, map_seed: int | None, map_strength: float,
-            lights: tuple[str, ...], exposure: float, benchmark: bool, frames: int, device: str | None,
+            lights: tuple[str, ...], exposure: str, benchmark: bool, frames: int, device: str | None,
             force: bool, any_suffix: bool, force_size: bool, quiet: bool) -> None:
     """Show the poster's fibre-wound torus (or a mesh) shaded from tables, in real time.
 
@@ -139,11 +154,12 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
         if len(lights) > 2:
             raise ParameterError(f"the viewer has two lights; got {len(lights)} --light options")
         w, h = parse_size(size) if size is not None else ((1920, 1080) if benchmark else (1280, 720))
+        scale = parse_exposure(exposure)
         axis = _numbers(tangent_axis, 3, "--tangent-axis") if tangent_axis is not None else None
         light_dirs = [_numbers(l, 3, "--light") for l in lights]
         light_dirs += list(DEFAULT_LIGHTS[len(light_dirs):])
         settings = ViewSettings(width=w, height=h, camera=Camera(distances[0], azimuth, elevation), mode=mode,
-                                split=split, lights=tuple(light_dirs), exposure=exposure, lod=lod, fibres=fibres,
+                                split=split, lights=tuple(light_dirs), exposure=2.0 if scale is None else scale, lod=lod, fibres=fibres,
                                 topology=topology, map_strength=map_strength, height_math=height)
     except FibertabError as exc:
         raise fail(exc) from None
@@ -161,7 +177,7 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
         mesh, tables, texels = _inputs(mesh_path, axis, table_paths, exponent, resolution, heights, device,
                                        map_image, map_seed, phases)
         if offscreen:
-            _offscreen(settings, cameras, mesh, tables, texels, output, benchmark, frames, force, phases)
+            _offscreen(settings, cameras, mesh, tables, texels, output, benchmark, frames, force, phases, scale is None)
         else:
             from fibertab.view.app import run
 
@@ -202,7 +218,7 @@ def _inputs(mesh_path: Path | None, axis: Any, table_paths: tuple[Path, ...], ex
 
 
 def _offscreen(settings: Any, cameras: list[Any], mesh: Any, tables: dict[str, Any], texels: Any, output: Path | None, benchmark: bool,
-               frames: int, force: bool, phases: Phases) -> None:
+               frames: int, force: bool, phases: Phases, auto_exposure: bool = False) -> None:
     from fibertab.view import renderer as vr
 
     ctx = vr.offscreen_context()
@@ -224,7 +240,11 @@ def _offscreen(settings: Any, cameras: list[Any], mesh: Any, tables: dict[str, A
         else:
             from PIL import Image
 
-            path = write_png(output, Image.fromarray(to_srgb8(img, settings.exposure)), overwrite=force)
+            scale = settings.exposure
+            if auto_exposure:  # the brightest pixel just below white, as render's auto
+                peak = float(img.max())
+                scale = 0.95 / peak if peak > 0.0 else 1.0
+            path = write_png(output, Image.fromarray(to_srgb8(img, scale)), overwrite=force)
         click.echo(str(path))
     r.release()
 
