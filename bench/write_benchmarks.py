@@ -79,6 +79,13 @@ devices are what a sweep scales with."""),
      """What the first `fibertab export` on a machine pays to build its OpenCL kernels, which PoCL
 (and pyopencl) then cache for every later export: the default export in a child process with
 empty caches, then three times with them filled (`bench/bench_first_build.py`)."""),
+    ("The real-time viewer against Blinn–Phong",
+     ["bench_view.py"],
+     """`fibertab view --offscreen --benchmark` at 1920×1080 on the GL at hand (here Mesa's llvmpipe,
+software rasterisation on the shared CPU cores, so only the ratios in this one run mean anything):
+each pass's median frame time against a plain Blinn–Phong pass of the same torus mesh at the same
+distance. The tables are the viewer's defaults (dense, exported in memory); "tile 8 px" is where
+the close-up fibres cover the torus but its inner side, "tile 1 px" where the table shades it all."""),
 ]
 
 
