@@ -7,28 +7,24 @@
  * in SIMD lanes (PoCL turns floatN arithmetic and built-ins into wide SIMD; GPUs use FT_W = 1).
  * Conditions are therefore masks and select(), never branches on per-lane values.
  *
- * Build options (set by fibertab/tabulate/opencl.py and engine.py):
+ * Build options (fibertab/tabulate/build.py program_defines; none depends on a parameter value,
+ * so one build per model, kernel kind and device serves every exponent and option):
  *   FT_W            lanes per work item: 1, 2, 4, 8 or 16
- *   FT_LOBE_BLINN   0: Phong R·V lobe (default), 1: Blinn n·h lobe
- *   FT_SPEC_COS     1: multiply the lobe by n·L (reciprocal specular)
- *   FT_BRDF         1: store f = I / (N·L) instead of the intensity I
- *   FT_GL_N, FT_GL_X, FT_GL_W      Gauss–Legendre nodes and weights on [-1, 1]
- *   FT_N_BREAKS, FT_BREAKS         piece boundaries of the specular quadrature, in lobe widths
+ *   FT_FAST         the fast tabulation kernels (ft_tab.h): powers without libm
+ *   FT_A_*          slots of the run-time argument block (below), FT_A_LEN floats
+ *   FT_Q_CAP, FT_B_CAP   capacity of the block's quadrature rule: nodes, piece boundaries
+ *   FT_EXP2_N/_C, FT_LOG2_N/_C, FT_LOG1P_N   the fixed polynomials of ft_powx
+ *
+ * Run-time arguments: every kernel takes `__constant const float *args`, FT_A_LEN floats that
+ * fibertab/tabulate/build.py kernel_args fills from the model's parameters (the exponent n,
+ * p0, p1, the lobe, n·L, the quantity, the power's constants, the quadrature rule), read once
+ * into an ft_args per work item.
  */
 #ifndef FIBERTAB_H
 #define FIBERTAB_H
 
 #ifndef FT_W
 #define FT_W 1
-#endif
-#ifndef FT_LOBE_BLINN
-#define FT_LOBE_BLINN 0
-#endif
-#ifndef FT_SPEC_COS
-#define FT_SPEC_COS 0
-#endif
-#ifndef FT_BRDF
-#define FT_BRDF 0
 #endif
 
 /* PoCL's CPU compiler (as pip ships it) inlines neither the helpers nor its own built-ins
@@ -77,11 +73,51 @@ typedef float ft_fu __attribute__((ext_vector_type(FT_W), aligned(4)));
 /* stands in for an infinite lobe width (exponent 0); no fast-math, but keep it finite */
 #define FT_WIDE 1.0e30f
 
-__constant float ft_gl_x[FT_GL_N] = FT_GL_X;
-__constant float ft_gl_w[FT_GL_N] = FT_GL_W;
-__constant float ft_breaks[FT_N_BREAKS] = FT_BREAKS;
+/* The run-time arguments of a program, from the block `args` (slots FT_A_*): the model's
+ * parameters, the options that were build options before 0.3, and the derived constants. */
+typedef struct {
+    float n, p0, p1;  /* exponent, the model's two parameters */
+    int blinn;        /* 1: Blinn n·h lobe, 0: Phong R·V */
+    int spec_cos;     /* 1: the lobe times n·L (reciprocal specular) */
+    int brdf;         /* 1: store f = I / (N·L) instead of the intensity I */
+    int mode;         /* ft_powx: 0 squaring, 1 log2/exp2, 2 log1p (set by the kernel entry) */
+    int n_int;        /* n, when mode 0 */
+    float b_min;      /* bases below count as 0 (mode 0) */
+    float x_cut;      /* (1 − x)^n = 0 from x ≥ x_cut on (mode 2) */
+    __constant const float *log1p_c; /* FT_LOG1P_N coefficients of log2(1 − x)/x (mode 2) */
+    int q_n, q_nb;    /* Gauss–Legendre nodes per piece, piece boundaries */
+    __constant const float *q_x, *q_w, *q_b; /* the nodes, weights and boundaries (in σ) */
+    int shared;       /* ft_tab.h: 1 shared nodes per triple, 0 per-cell quadrature */
+    float w0;         /* ft_tab.h: the first piece's width of the shared nodes */
+    int k_max;        /* ft_tab.h: node slots per triple */
+} ft_args;
 
-/* ft_powx(x) = (1 − x)^n without libm (the fast tabulation kernels, ft_tab.h, build with
+FT_INLINE ft_args ft_unpack(__constant const float *args)
+{
+    ft_args a;
+    a.n = args[FT_A_N];
+    a.p0 = args[FT_A_P0];
+    a.p1 = args[FT_A_P1];
+    a.blinn = (int)args[FT_A_BLINN];
+    a.spec_cos = (int)args[FT_A_SPEC_COS];
+    a.brdf = (int)args[FT_A_BRDF];
+    a.mode = (int)args[FT_A_MODE];
+    a.n_int = (int)args[FT_A_N_INT];
+    a.b_min = args[FT_A_B_MIN];
+    a.x_cut = args[FT_A_X_CUT];
+    a.log1p_c = args + FT_A_LOG1P_C;
+    a.q_n = (int)args[FT_A_Q_N];
+    a.q_nb = (int)args[FT_A_Q_NB];
+    a.q_x = args + FT_A_Q_X;
+    a.q_w = args + FT_A_Q_W;
+    a.q_b = args + FT_A_Q_B;
+    a.shared = (int)args[FT_A_SHARED];
+    a.w0 = args[FT_A_W0];
+    a.k_max = (int)args[FT_A_K_MAX];
+    return a;
+}
+
+/* ft_powx(a, x) = (1 − x)^n without libm (the fast tabulation kernels, ft_tab.h, build with
  * FT_FAST; the direct kernels keep exp(n log1p(−x))). */
 #ifdef FT_FAST
 #if FT_W == 1
@@ -96,15 +132,18 @@ __constant float ft_breaks[FT_N_BREAKS] = FT_BREAKS;
 #define ft_cvt_f(x) __builtin_convertvector((x), ft_f)
 #endif
 
-/* (1 − x)^n for x ≥ 0 (0 where x ≥ 1), in one of three ways chosen on the host:
- *   FT_N_INT, n ≤ 128:  repeated squaring of 1 − x (FT_N_INT is a constant, so the loop unrolls
- *                       into ~log2 n products); rounding 1 − x costs n·3e-8 relative;
- *   FT_LOG1P_N (n > 128): 2^(n x Q(x)), Q(x) = log2(1 − x)/x fitted on [0, FT_X_CUT], exact in
- *                       x where 1 − x would round; 0 beyond FT_X_CUT = 24/n (S < e^−24);
- *   else (real n ≤ 128): 2^(n log2(1 − x)), log2 through the float's exponent and a fitted
- *                       polynomial of its mantissa. */
-#if defined(FT_LOG1P_N) || !defined(FT_N_INT)
+/* (1 − x)^n for x ≥ 0 (0 where x ≥ 1), in one of three ways chosen on the host (a->mode,
+ * a constant of each kernel entry, so that the other two fold away):
+ *   0, integer n ≤ 128: binary powering of 1 − x from n's top bit down, n a run-time value
+ *                       (⌊log2 n⌋ squarings and popcount(n) − 1 products, as the unrolled
+ *                       constant loop of 0.2.0); rounding 1 − x costs n·3e-8 relative;
+ *   2, n > 128:         2^(n x Q(x)), Q(x) = log2(1 − x)/x fitted on [0, x_cut] (the host fits
+ *                       it per n, FT_LOG1P_N coefficients), exact in x where 1 − x would
+ *                       round; 0 beyond x_cut = 24/n (S < e^−24);
+ *   1, real n ≤ 128:    2^(n log2(1 − x)), log2 through the float's exponent and a fitted
+ *                       polynomial of its mantissa (fixed for every n). */
 __constant float ft_exp2_c[FT_EXP2_N] = FT_EXP2_C;
+__constant float ft_log2_c[FT_LOG2_N] = FT_LOG2_C;
 
 /* 2^y for y ≤ 0; 0 below −100 (operators only: see FT_INLINE) */
 FT_INLINE ft_f ft_exp2_neg(ft_f y)
@@ -116,41 +155,37 @@ FT_INLINE ft_f ft_exp2_neg(ft_f y)
     for (int i = FT_EXP2_N - 2; i >= 0; --i)
         r = ft_fma(r, f, ft_exp2_c[i]);
     ft_i e = (ft_cvt_i(k) + 127) << 23;
-    return y < -100.0f ? (ft_f)0.0f : r * ft_as_f(e); /* no denormals (see FT_B_MIN) */
+    return y < -100.0f ? (ft_f)0.0f : r * ft_as_f(e); /* no denormals (see b_min) */
 }
-#endif
 
-#if defined(FT_LOG1P_N)
-__constant float ft_log1p_c[FT_LOG1P_N] = FT_LOG1P_C;
-
-FT_INLINE ft_f ft_powx(ft_f x)
+FT_INLINE ft_f ft_pow_big(const ft_args *a, ft_f x)
 {
-    ft_f q = (ft_f)ft_log1p_c[FT_LOG1P_N - 1];
+    ft_f q = (ft_f)a->log1p_c[FT_LOG1P_N - 1];
     for (int i = FT_LOG1P_N - 2; i >= 0; --i)
-        q = ft_fma(q, x, ft_log1p_c[i]);
-    return x >= FT_X_CUT ? (ft_f)0.0f : ft_exp2_neg(FT_N_REAL * x * q);
+        q = ft_fma(q, x, a->log1p_c[i]);
+    return x >= a->x_cut ? (ft_f)0.0f : ft_exp2_neg(a->n * x * q);
 }
-#elif defined(FT_N_INT)
-FT_INLINE ft_f ft_powx(ft_f x)
+
+FT_INLINE ft_f ft_pow_int(const ft_args *a, ft_f x)
 {
-    /* bases below FT_B_MIN = 2^(−100/n) count as 0: their powers (< 1e−30) would otherwise
-     * end in denormals, which cost x86 cores a hundred cycles or more each */
+    /* bases below b_min = 2^(−100/n) count as 0: their powers (< 1e−30) would otherwise end in
+     * denormals, which cost x86 cores a hundred cycles or more each */
+    const int n = a->n_int;
     ft_f q = 1.0f - x;
-    ft_f p = (ft_f)1.0f;
-    q = q > FT_B_MIN ? q : (ft_f)0.0f;
-    /* a constant trip count, so that the loop unrolls and the bit tests fold away */
-#pragma unroll
-    for (int i = 0; i < FT_N_BITS; ++i) {
-        if ((FT_N_INT >> i) & 1)
+    q = q > a->b_min ? q : (ft_f)0.0f;
+    if (n == 0)
+        return (ft_f)1.0f;
+    ft_f p = q;
+    /* the top bit is p = q; then per lower bit one squaring and, where it is set, a product */
+    for (int i = 30 - clz(n); i >= 0; --i) {
+        p *= p;
+        if ((n >> i) & 1)
             p *= q;
-        q *= q;
     }
     return p;
 }
-#else
-__constant float ft_log2_c[FT_LOG2_N] = FT_LOG2_C;
 
-FT_INLINE ft_f ft_powx(ft_f x)
+FT_INLINE ft_f ft_pow_real(const ft_args *a, ft_f x)
 {
     ft_f b = ft_vmax(1.0f - x, 0.0f);
     /* b = m · 2^e, m ∈ [√½, √2); log2 m = u · P(u), u = m − 1 */
@@ -164,10 +199,18 @@ FT_INLINE ft_f ft_powx(ft_f x)
     ft_f poly = (ft_f)ft_log2_c[FT_LOG2_N - 1];
     for (int i = FT_LOG2_N - 2; i >= 0; --i)
         poly = ft_fma(poly, u, ft_log2_c[i]);
-    ft_f y = FT_N_REAL * ft_fma(u, poly, ft_cvt_f(e));
+    ft_f y = a->n * ft_fma(u, poly, ft_cvt_f(e));
     return b < 1.0e-30f ? (ft_f)0.0f : ft_exp2_neg(y);
 }
-#endif
+
+FT_INLINE ft_f ft_powx(const ft_args *a, ft_f x)
+{
+    if (a->mode == 0)
+        return ft_pow_int(a, x);
+    if (a->mode == 1)
+        return ft_pow_real(a, x);
+    return ft_pow_big(a, x);
+}
 #endif /* FT_FAST */
 
 /* Fibre-frame quantities of one (L, V) pair (1.2). */
@@ -197,14 +240,15 @@ typedef struct {
     ft_f amp;   /* A */
     ft_f x0;    /* 1 − base at the peak */
     ft_f ce_c, ce_s, cl_c, cl_s; /* cos, sin of (peak − φ_E) and of (peak − φ_L) */
-    float n;    /* exponent */
+    const ft_args *a; /* the exponent, the lobe, n·L, the quadrature rule */
 } ft_lobe;
 
-FT_INLINE ft_lobe ft_make_lobe(const ft_dirs *d, float n)
+FT_INLINE ft_lobe ft_make_lobe(const ft_dirs *d, const ft_args *a)
 {
     ft_lobe lb;
-    lb.n = n;
-#if FT_LOBE_BLINN
+    const float n = a->n;
+    lb.a = a;
+    if (a->blinn) {
     /* n(φ)·h = cos θ_h' cos(φ − φ_h), h = (L + V)/|L + V| */
     ft_f h_t = d->l_t + d->v_t;
     ft_f h_b = d->rho_l * sin(d->phi_l) + d->rho_v * sin(d->phi_e);
@@ -216,7 +260,7 @@ FT_INLINE ft_lobe ft_make_lobe(const ft_dirs *d, float n)
     lb.peak = atan2(h_b, h_n);
     lb.hsup = FT_HALF_PI;
     lb.sigma = n > 0.0f ? rsqrt(n) : FT_WIDE;
-#else
+    } else {
     /* R(φ)·V = cos(θ_L + θ_V) − 2 ρ_L ρ_V sin²(φ − φ*), φ* = (φ_L + φ_E)/2   (1.2) */
     lb.amp = d->rho_l * d->rho_v;
     ft_f sh = sin(0.5f * (d->theta_l + d->theta_v));
@@ -227,7 +271,7 @@ FT_INLINE ft_lobe ft_make_lobe(const ft_dirs *d, float n)
     lb.hsup = select((ft_f)0.0f, asin(sqrt(clamp(ratio, 0.0f, 1.0f))), top > 0.0f);
     lb.sigma = n > 0.0f ? select((ft_f)FT_WIDE, sqrt(top / (4.0f * n * lb.amp)), top > 0.0f)
                         : (ft_f)FT_WIDE;
-#endif
+    }
     lb.ce_s = sincos(lb.peak - d->phi_e, &lb.ce_c);
     lb.cl_s = sincos(lb.peak - d->phi_l, &lb.cl_c);
     return lb;
@@ -236,16 +280,14 @@ FT_INLINE ft_lobe ft_make_lobe(const ft_dirs *d, float n)
 /* S from sin u and cos u, u = φ − peak */
 FT_INLINE ft_f ft_lobe_sc(const ft_lobe *lb, ft_f su, ft_f cu)
 {
-#if FT_LOBE_BLINN
-    ft_f s2 = su * su / (2.0f * (1.0f + cu)); /* sin²(u/2), without cancellation */
-#else
     ft_f s2 = su * su;
-#endif
+    if (lb->a->blinn)
+        s2 = s2 / (2.0f * (1.0f + cu)); /* sin²(u/2), without cancellation */
     ft_f x = ft_fma(2.0f * lb->amp, s2, lb->x0);
 #ifdef FT_FAST
-    ft_f S = ft_powx(x);
+    ft_f S = ft_powx(lb->a, x);
 #else
-    ft_f S = exp(lb->n * log1p(-fmin(x, 0.99999994f)));
+    ft_f S = exp(lb->a->n * log1p(-fmin(x, 0.99999994f)));
 #endif
     return select((ft_f)0.0f, S, x < 1.0f);
 }
@@ -349,24 +391,25 @@ FT_INLINE ft_f ft_spec_integrand(const ft_lobe *lb, const ft_dirs *d, ft_f u, fl
     ft_f su = ft_sincos_small(u, &cu);
     ft_f g = ft_lobe_sc(lb, su, cu);
     g *= lb->ce_c * cu - sign * lb->ce_s * su;
-#if FT_SPEC_COS
-    g *= d->rho_l * (lb->cl_c * cu - sign * lb->cl_s * su);
-#endif
+    if (lb->a->spec_cos)
+        g *= d->rho_l * (lb->cl_c * cu - sign * lb->cl_s * su);
     return g;
 }
 
-/* ∫ over one side of the peak, u ∈ [u0, u1] from it, in pieces cut at ft_breaks·σ. */
+/* ∫ over one side of the peak, u ∈ [u0, u1] from it, in pieces cut at the rule's boundaries
+ * (q_b, in σ), q_n Gauss–Legendre nodes each. */
 FT_INLINE ft_f ft_spec_side(const ft_lobe *lb, const ft_dirs *d, float sign, ft_f u0, ft_f u1)
 {
     ft_f total = 0.0f;
     ft_f lo = u0;
-    for (int k = 1; k <= FT_N_BREAKS; ++k) {
-        ft_f hi = k < FT_N_BREAKS ? clamp(ft_breaks[k] * lb->sigma, u0, u1) : u1;
+    const ft_args *a = lb->a;
+    for (int k = 1; k <= a->q_nb; ++k) {
+        ft_f hi = k < a->q_nb ? clamp(a->q_b[k] * lb->sigma, u0, u1) : u1;
         ft_f hl = 0.5f * (hi - lo); /* ≥ 0; an empty piece adds 0 */
         ft_f mid = 0.5f * (hi + lo);
         ft_f sum = 0.0f;
-        for (int j = 0; j < FT_GL_N; ++j)
-            sum += ft_gl_w[j] * ft_spec_integrand(lb, d, ft_fma(hl, ft_gl_x[j], mid), sign);
+        for (int j = 0; j < a->q_n; ++j)
+            sum += a->q_w[j] * ft_spec_integrand(lb, d, ft_fma(hl, a->q_x[j], mid), sign);
         total = ft_fma(hl, sum, total);
         lo = fmax(lo, hi);
     }

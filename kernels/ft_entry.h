@@ -2,9 +2,10 @@
  *
  * A model's .cl file defines
  *     void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
- *                   float n, float p0, float p1, ft_f *i_d, ft_f *i_s)
- * returning the intensities (I_d, I_s) of MODEL.md §7 for FT_W cells at once, then includes
- * this file. Each work item handles FT_W consecutive cells (or points).
+ *                   const ft_args *arg, ft_f *i_d, ft_f *i_s)
+ * returning the intensities (I_d, I_s) of MODEL.md §7 for FT_W cells at once (arg: the run-time
+ * arguments, fibertab.h ft_args), then includes this file. Each work item handles FT_W
+ * consecutive cells (or points).
  */
 #ifndef FT_ENTRY_H
 #define FT_ENTRY_H
@@ -12,15 +13,15 @@
 /* intensity → stored quantity: f = I / (N·L) with N·L = cos θ_L cos φ_L (§7).
  * The intensities are bounded by [0, 1] exactly (a normalised average of n·L ≤ ρ_L ≤ 1 and
  * of S ≤ 1); float32 rounding near grazing views can step a few 1e-6 past that, so clamp. */
-FT_INLINE void ft_quantity(ft_f theta_l, ft_f phi_l, ft_f *i_d, ft_f *i_s)
+FT_INLINE void ft_quantity(const ft_args *a, ft_f theta_l, ft_f phi_l, ft_f *i_d, ft_f *i_s)
 {
     *i_d = clamp(*i_d, 0.0f, 1.0f);
     *i_s = clamp(*i_s, 0.0f, 1.0f);
-#if FT_BRDF
-    ft_f inv = 1.0f / (cos(theta_l) * cos(phi_l));
-    *i_d *= inv;
-    *i_s *= inv;
-#endif
+    if (a->brdf) {
+        ft_f inv = 1.0f / (cos(theta_l) * cos(phi_l));
+        *i_d *= inv;
+        *i_s *= inv;
+    }
 }
 
 /* Store the lanes of this work item that lie before `count`. */
@@ -43,7 +44,7 @@ __kernel void ft_tabulate(__constant float *th_l, __constant float *ph_l,
                           __constant float *hs,
                           const int n_th_l, const int n_ph_l, const int n_th_v,
                           const int n_ph_e, const long offset, const int count,
-                          const float n, const float p0, const float p1,
+                          __constant const float *args,
                           __global float *out_d, __global float *out_s)
 {
     int first = get_global_id(0) * FT_W;
@@ -68,8 +69,9 @@ __kernel void ft_tabulate(__constant float *th_l, __constant float *ph_l,
     }
     ft_f theta_l = ft_load(tl), phi_l = ft_load(pl);
     ft_f i_d, i_s;
-    ft_model(theta_l, phi_l, ft_load(tv), ft_load(pe), ft_load(h), n, p0, p1, &i_d, &i_s);
-    ft_quantity(theta_l, phi_l, &i_d, &i_s);
+    const ft_args a = ft_unpack(args);
+    ft_model(theta_l, phi_l, ft_load(tv), ft_load(pe), ft_load(h), &a, &i_d, &i_s);
+    ft_quantity(&a, theta_l, phi_l, &i_d, &i_s);
     ft_write(i_d, i_s, first, count, out_d, out_s);
 }
 
@@ -77,7 +79,7 @@ __kernel void ft_tabulate(__constant float *th_l, __constant float *ph_l,
 __kernel void ft_evaluate(__global const float *th_l, __global const float *ph_l,
                           __global const float *th_v, __global const float *ph_e,
                           __global const float *hs, const int count,
-                          const float n, const float p0, const float p1,
+                          __constant const float *args,
                           __global float *out_d, __global float *out_s)
 {
     int first = get_global_id(0) * FT_W;
@@ -94,8 +96,9 @@ __kernel void ft_evaluate(__global const float *th_l, __global const float *ph_l
     }
     ft_f theta_l = ft_load(tl), phi_l = ft_load(pl);
     ft_f i_d, i_s;
-    ft_model(theta_l, phi_l, ft_load(tv), ft_load(pe), ft_load(h), n, p0, p1, &i_d, &i_s);
-    ft_quantity(theta_l, phi_l, &i_d, &i_s);
+    const ft_args a = ft_unpack(args);
+    ft_model(theta_l, phi_l, ft_load(tv), ft_load(pe), ft_load(h), &a, &i_d, &i_s);
+    ft_quantity(&a, theta_l, phi_l, &i_d, &i_s);
     ft_write(i_d, i_s, first, count, out_d, out_s);
 }
 

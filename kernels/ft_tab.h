@@ -39,23 +39,12 @@
 #define FT_TAB_H
 #ifdef FT_FAST /* only the fast builds (fibertab.tabulate.fast_kernel_defines) */
 
-#ifndef FT_N_FLOORS
-#define FT_N_FLOORS 0
-#endif
 #define FT_N_SEG (FT_N_ARCS + FT_N_FLOORS)
 #ifndef FT_OUT_HALF
 #define FT_OUT_HALF 0
 #endif
 
-/* a triple's header: floats at hdr[t·FT_HDR + i] */
-#define FT_H_JN 0     /* J / (P cos φ_E): I_d = ρ_L · this */
-#define FT_H_INV_CL 1 /* 1 / cos φ_L, for BRDF tables */
-#define FT_H_PHI_L 2
-#define FT_H_PHI_E 3
-#define FT_H_INV_DEN 4 /* 1 / (P cos φ_E) */
-#define FT_H_FLOOR 5   /* the lit-and-visible floor length, over P cos φ_E (per-cell mode) */
-#define FT_H_SEG 6     /* then (a, b) of each arc's visible-and-lit interval */
-#define FT_HDR (FT_H_SEG + 2 * FT_N_ARCS)
+/* a triple's header: floats at hdr[t·FT_HDR + FT_H_*] (fibertab/tabulate/layout.py header) */
 
 #if FT_W == 1
 /* ---- setup passes: one (H, φ) or one triple per work item ------------------------------ */
@@ -87,17 +76,17 @@ __kernel void ft_setup_arcs(__global const float *phis, const int n_phi,
 #endif
 }
 
-#if FT_SHARED
 __constant float ft_q_x[FT_Q_M] = FT_Q_X;
 __constant float ft_q_w[FT_Q_M] = FT_Q_WT;
 
-/* Append the nodes of one side of the peak, u ∈ [u0, u1] from it, in graded pieces, to the
- * private lists s2, wt (k of them so far). */
+/* Append the nodes of one side of the peak, u ∈ [u0, u1] from it, in graded pieces (the first
+ * w0 wide), to the private lists s2, wt (k of them so far, at most k_max). */
 FT_INLINE int ft_side_nodes(float u0, float u1, float sign, float ce_c, float ce_s, float cl_c,
-                         float cl_s, float inv_den, int k, float *s2, float *wt)
+                         float cl_s, float inv_den, float w0, int k_max, int spec_cos, int k,
+                         float *s2, float *wt)
 {
-    float lo = 0.0f, hi = FT_Q_W0;
-    while (lo < u1 && k + FT_Q_M <= FT_K_MAX) {
+    float lo = 0.0f, hi = w0;
+    while (lo < u1 && k + FT_Q_M <= k_max) {
         float a = clamp(lo, u0, u1), b = clamp(hi, u0, u1);
         if (b > a) {
             float hl = 0.5f * (b - a), mid = 0.5f * (b + a);
@@ -105,9 +94,8 @@ FT_INLINE int ft_side_nodes(float u0, float u1, float sign, float ce_c, float ce
                 float cu, su = ft_sincos_small(ft_fma(hl, ft_q_x[j], mid), &cu);
                 /* cos(φ − φ_E) at φ = φ* + sign·u, φ* − φ_E = δ_E */
                 float w = hl * ft_q_w[j] * inv_den * (ce_c * cu - sign * ce_s * su);
-#if FT_SPEC_COS
-                w *= cl_c * cu - sign * cl_s * su;
-#endif
+                if (spec_cos)
+                    w *= cl_c * cu - sign * cl_s * su;
                 s2[k] = su * su;
                 wt[k] = w;
                 ++k;
@@ -118,9 +106,8 @@ FT_INLINE int ft_side_nodes(float u0, float u1, float sign, float ce_c, float ce
     }
     return k;
 }
-#endif
 
-/* Per (H, φ_L, φ_E): the header of FT_HDR floats and, with FT_SHARED, the nodes, of the
+/* Per (H, φ_L, φ_E): the header of FT_HDR floats and, with shared nodes, the nodes, of the
  * batch's triple t, the table's tg: (i_h, i_pl, i_pe) = (tri_h, tri_pl, tri_pe)[tg]; the (H, φ)
  * setup has φ_L at row i_pl and φ_E at row n_pl + i_pe of each H. */
 FT_INLINE void ft_setup_triple(int t, int tg, __global const int *tri_h,
@@ -128,9 +115,11 @@ FT_INLINE void ft_setup_triple(int t, int tg, __global const int *tri_h,
                                 __global const float *ph_l, __global const float *ph_e,
                                 __global const float *hs, const int n_pl, const int n_pe,
                                 __global const float2 *seg, const float p0, const float p1,
-                                __global float *hdr, __global float *node_s2,
+                                const ft_args *arg, __global float *hdr, __global float *node_s2,
                                 __global float *node_w, __global int *n_nodes)
 {
+    const int shared = arg->shared, k_max = arg->k_max, spec_cos = arg->spec_cos;
+    const float w0 = arg->w0;
     int i_h = tri_h[tg], n_phi = n_pl + n_pe;
     float phi_l = ph_l[tri_pl[tg]], phi_e = ph_e[tri_pe[tg]], H = hs[i_h];
     __global const float2 *sl = seg + (i_h * n_phi + tri_pl[tg]) * FT_N_SEG;
@@ -147,11 +136,9 @@ FT_INLINE void ft_setup_triple(int t, int tg, __global const int *tri_h,
     float J = 0.0f;
     int k = 0;
     /* the nodes of a (H, φ_L) row lie as [node][φ_E], so that lanes over φ_E load vectors */
-    long node0 = ((long)(t / n_pe) * FT_K_MAX) * n_pe + t % n_pe;
-#if FT_SHARED
-    float s2[FT_K_MAX], wt[FT_K_MAX]; /* built and sorted here, then written once */
+    long node0 = ((long)(t / n_pe) * k_max) * n_pe + t % n_pe;
+    float s2[FT_K_CAP], wt[FT_K_CAP]; /* built and sorted here, then written once */
     const int old_k = n_nodes[t];     /* the nodes the slot's previous triple wrote */
-#endif
     for (int j = 0; j < FT_N_ARCS; ++j) {
         float a = fmax(sl[j].x, se[j].x), b = fmax(fmin(sl[j].y, se[j].y), a);
         h[FT_H_SEG + 2 * j] = a;
@@ -159,15 +146,13 @@ FT_INLINE void ft_setup_triple(int t, int tg, __global const int *tri_h,
         /* (3.4) F(b) − F(a) = ½ w cos(φ_L − φ_E) + ½ sin w cos(a + b − φ_L − φ_E), w = b − a */
         float w = b - a;
         J += 0.5f * ft_fma(w, c_le, sin(w) * cos((a - phi_l) + (b - phi_e)));
-#if FT_SHARED
-        if (b > a) {
+        if (shared && b > a) {
             /* right of the peak: u ∈ [max(a, φ*) − φ*, b − φ*]; left: [φ* − min(b, φ*), φ* − a] */
             float r0 = fmax(a, peak) - peak, r1 = fmax(b - peak, r0);
             float l0 = peak - fmin(b, peak), l1 = fmax(peak - a, l0);
-            k = ft_side_nodes(r0, r1, 1.0f, d_c, d_s, d_c, -d_s, inv_den, k, s2, wt);
-            k = ft_side_nodes(l0, l1, -1.0f, d_c, d_s, d_c, -d_s, inv_den, k, s2, wt);
+            k = ft_side_nodes(r0, r1, 1.0f, d_c, d_s, d_c, -d_s, inv_den, w0, k_max, spec_cos, k, s2, wt);
+            k = ft_side_nodes(l0, l1, -1.0f, d_c, d_s, d_c, -d_s, inv_den, w0, k_max, spec_cos, k, s2, wt);
         }
-#endif
     }
     float floor_len = 0.0f;
 #if FT_N_FLOORS
@@ -177,18 +162,15 @@ FT_INLINE void ft_setup_triple(int t, int tg, __global const int *tri_h,
     }
     /* the floor's normal is N (φ = 0): J gets cos φ_L cos φ_E per unit length */
     J += cos_l * cos_e * floor_len;
-#if FT_SHARED
-    if (floor_len > 0.0f && k < FT_K_MAX) {
+    if (shared && floor_len > 0.0f && k < k_max) {
         float sp = sin(peak);
         float w = floor_len * cos_e * inv_den;
-#if FT_SPEC_COS
-        w *= cos_l;
-#endif
+        if (spec_cos)
+            w *= cos_l;
         s2[k] = sp * sp;
         wt[k] = w;
         ++k;
     }
-#endif
 #endif
     h[FT_H_JN] = J * inv_den;
     h[FT_H_INV_CL] = 1.0f / cos_l;
@@ -197,7 +179,8 @@ FT_INLINE void ft_setup_triple(int t, int tg, __global const int *tri_h,
     h[FT_H_INV_DEN] = inv_den;
     h[FT_H_FLOOR] = floor_len * inv_den;
     n_nodes[t] = k;
-#if FT_SHARED
+    if (!shared)
+        return;
     /* Sort the nodes by sin²(φ − φ*): the lobe's support is sin² < (1 − x0)/A2, so a cell's
      * sum can stop at the first node past it (insertion sort: the list is ≤ 5 sorted runs).
      * Slots past the list hold s = 2 (past every support, sin² ≤ 1) and w = 0, for the lanes
@@ -222,7 +205,6 @@ FT_INLINE void ft_setup_triple(int t, int tg, __global const int *tri_h,
         node_s2[node0 + (long)i * n_pe] = 2.0f;
         node_w[node0 + (long)i * n_pe] = 0.0f;
     }
-#endif
 }
 /* One (H, φ_L) row of this batch per work item (row r: triples r·n_pe + i, i < n_pe, of the
  * batch, t0 + r·n_pe + i of the table), its φ_E one after another: the row's node slots,
@@ -232,16 +214,18 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
                                __global const float *ph_l, __global const float *ph_e,
                                __global const float *hs, const int n_pl, const int n_pe,
                                __global const float2 *seg, const float p0, const float p1,
-                               __global float *hdr, __global float *node_s2,
-                               __global float *node_w, __global int *n_nodes)
+                               __constant const float *args, __global float *hdr,
+                               __global float *node_s2, __global float *node_w,
+                               __global int *n_nodes)
 {
     const int r = get_global_id(0);
     if (r >= n_rows)
         return;
+    const ft_args a = ft_unpack(args);
     for (int i = 0; i < n_pe; ++i) {
         const int t = r * n_pe + i;
         ft_setup_triple(t, t0 + t, tri_h, tri_pl, tri_pe, ph_l, ph_e, hs, n_pl, n_pe, seg, p0, p1,
-                        hdr, node_s2, node_w, n_nodes);
+                        &a, hdr, node_s2, node_w, n_nodes);
     }
 }
 #endif /* FT_W == 1 */
@@ -297,19 +281,19 @@ FT_INLINE void ft_put_row(ft_f v, int lanes, long base, long mbase, __global ft_
 
 /* The stored quantity (ft_entry.h's ft_quantity, with 1/cos φ_L from the triple) of one cell
  * vector, at cell to + po and its mirror images (tm: B → −B, pm: T → −T; −1 where none). */
-FT_INLINE void ft_put_cell(ft_f i_d, ft_f i_s, float rho_l, ft_f inv_cl, int lanes, long to,
-                           long tm, long po, long pm, __global ft_out_t *out_d,
+FT_INLINE void ft_put_cell(ft_f i_d, ft_f i_s, float rho_l, int brdf, ft_f inv_cl, int lanes,
+                           long to, long tm, long po, long pm, __global ft_out_t *out_d,
                            __global ft_out_t *out_s)
 {
     i_d = ft_vmin(ft_vmax(i_d, 0.0f), 1.0f);
 #ifndef FT_COUNT_NODES
     i_s = ft_vmin(ft_vmax(i_s, 0.0f), 1.0f);
 #endif
-#if FT_BRDF
-    ft_f inv = inv_cl / rho_l;
-    i_d *= inv;
-    i_s *= inv;
-#endif
+    if (brdf) {
+        ft_f inv = inv_cl / rho_l;
+        i_d *= inv;
+        i_s *= inv;
+    }
     ft_put_row(i_d, lanes, to + po, tm >= 0 ? tm + po : -1, out_d);
     ft_put_row(i_s, lanes, to + po, tm >= 0 ? tm + po : -1, out_s);
     if (pm >= 0) {
@@ -321,26 +305,35 @@ FT_INLINE void ft_put_cell(ft_f i_d, ft_f i_s, float rho_l, ft_f inv_cl, int lan
 /* FT_W consecutive φ_E (the lanes; dimension 0: block of the row) of one (H, φ_L) row of
  * triples (dimension 1: row r of this batch, triples t = r·n_pe + i_pe, whose setup is row t of
  * hdr and n_nodes, and t0 + t of the table), over all n_pair (θ_L, θ_V) pairs. Pair data
- * (host, float64 rounded to float), 8 floats each: θ_L, θ_V, sin and cos of both,
- * x0 = 2 sin²((θ_L + θ_V)/2) = 1 − cos(θ_L + θ_V), A2 = 2 cos θ_L cos θ_V. A value goes to
+ * (host, float64 rounded to float), FT_PAIR floats each at the slots FT_P_* (θ_L, θ_V, sin and
+ * cos of both, x0 = 2 sin²((θ_L + θ_V)/2) = 1 − cos(θ_L + θ_V), A2 = 2 cos θ_L cos θ_V, and
+ * for models without a profile the pair's diffuse). A value goes to
  * cell tri_off + pair_off and, where the mirrors exist (offset ≥ 0), to tri_moff (B → −B)
  * and pair_moff (T → −T) combined with either: whole vectors, in storage order. With the
  * shared nodes, whose sum depends on (θ_L, θ_V) only through x0 and A2, both symmetric in
  * θ_L ↔ θ_V, a pair may also stand for its swap (θ_V, θ_L) where the θ axes are the same:
- * pair_off2 ≥ 0 (and pair_moff2) place it, with ρ_L = pair_rho2 for its own factors. */
-__kernel void ft_tabulate_fast(__global const float *pair_f, __global const long *pair_off,
-                               __global const long *pair_moff, __global const float *pair_rho2,
-                               __global const long *pair_off2, __global const long *pair_moff2,
-                               const int n_pair,
-                               __global const long *tri_off, __global const long *tri_moff,
-                               const int t0, const int n_pe, __global const float *hdr,
-                               __global const float *node_s2, __global const float *node_w,
-                               __global const int *n_nodes, const float p0, const float p1,
-                               __global ft_out_t *out_d, __global ft_out_t *out_s)
+ * pair_off2 ≥ 0 (and pair_moff2) place it, with ρ_L = pair_rho2 for its own factors.
+ *
+ * `shared` (shared nodes or per-cell quadrature) and the power's `mode` are constants of each
+ * entry point below (ft_tabulate_fast_*, ft_tabulate_cells_*), so that each compiles to the
+ * loop it runs; everything else comes from the argument block. */
+FT_INLINE void ft_tabulate_main(__global const float *pair_f, __global const long *pair_off,
+                                __global const long *pair_moff, __global const float *pair_rho2,
+                                __global const long *pair_off2, __global const long *pair_moff2,
+                                const int n_pair, __global const long *tri_off,
+                                __global const long *tri_moff, const int t0, const int n_pe,
+                                __global const float *hdr, __global const float *node_s2,
+                                __global const float *node_w, __global const int *n_nodes,
+                                __constant const float *args, __global ft_out_t *out_d,
+                                __global ft_out_t *out_s, const int shared, const int mode)
 {
     const int pe0 = get_global_id(0) * FT_W, row = get_global_id(1);
     if (pe0 >= n_pe)
         return;
+    ft_args a = ft_unpack(args);
+    a.mode = mode;
+    a.shared = shared;
+    const int brdf = a.brdf, spec_cos = a.spec_cos, k_max = a.k_max;
     const int lanes = min(FT_W, n_pe - pe0);
     const int t_first = row * n_pe + pe0; /* this batch's triple of lane 0 */
     /* per lane: the triple's header values; the nodes of the lanes' longest list */
@@ -359,90 +352,102 @@ __kernel void ft_tabulate_fast(__global const float *pair_f, __global const long
         n_k = max(n_k, n_nodes[t]);
     }
     const ft_f jn_v = ft_load(jn);
-#if FT_BRDF
     const ft_f inv_cl_v = ft_load(inv_cl);
-#endif
     const float phi_l = hdr[(long)t_first * FT_HDR + FT_H_PHI_L];
-    __global const float *s2 = node_s2 + ((long)row * FT_K_MAX) * n_pe + pe0;
-    __global const float *wt = node_w + ((long)row * FT_K_MAX) * n_pe + pe0;
-#if FT_SHARED
-    float s_min[FT_K_MAX]; /* node k's smallest s over the lanes */
-    for (int k = 0; k < n_k; ++k) {
-        float m = s2[k * n_pe];
-        for (int l = 1; l < lanes; ++l)
-            m = m < s2[k * n_pe + l] ? m : s2[k * n_pe + l];
-        s_min[k] = m;
+    __global const float *s2 = node_s2 + ((long)row * k_max) * n_pe + pe0;
+    __global const float *wt = node_w + ((long)row * k_max) * n_pe + pe0;
+    float s_min[FT_K_CAP]; /* node k's smallest s over the lanes */
+    if (shared) {
+        for (int k = 0; k < n_k; ++k) {
+            float m = s2[k * n_pe];
+            for (int l = 1; l < lanes; ++l)
+                m = m < s2[k * n_pe + l] ? m : s2[k * n_pe + l];
+            s_min[k] = m;
+        }
     }
-#endif
     const long to = tri_off[t0 + t_first];
     const long tm = tri_moff[t0 + t_first + lanes - 1];
 
     for (int q = 0; q < n_pair; ++q) {
-        __global const float *pf = pair_f + 8 * q;
-        const float rho_l = pf[3], x0 = pf[6], a2 = pf[7];
+        __global const float *pf = pair_f + FT_PAIR * q;
+        const float rho_l = pf[FT_P_RHO_L], x0 = pf[FT_P_X0], a2 = pf[FT_P_A2];
         ft_f i_d, i_s = 0.0f;
-#ifdef FT_BANKS
-        /* (2.1), (2.2): the pair alone; the host stores ρ_L^p in the A2 slot */
-        i_d = (ft_f)a2;
-        i_s = (ft_f)(x0 < 1.0f ? ft_powx((ft_f)x0) : (ft_f)0.0f);
-#elif FT_SHARED
+#if FT_N_ARCS == 0
+        /* no profile ((2.1), (2.2)): the pair alone; the host stores the diffuse in its slot */
+        i_d = (ft_f)pf[FT_P_DIFFUSE];
+        i_s = (ft_f)(x0 < 1.0f ? ft_powx(&a, (ft_f)x0) : (ft_f)0.0f);
+#else
         i_d = rho_l * jn_v;
-        /* the nodes are sorted by s = sin²(φ − φ*): stop at the first past every lane's
-         * support s < (1 − x0)/A2 (for x0 ≥ 1, at once) */
-        const float support = (1.0f - x0) / a2;
-        int k = 0;
-        for (; k < n_k && s_min[k] < support; ++k)
-            i_s = ft_fma(ft_powx(ft_fma(a2, ft_loadg(s2 + k * n_pe), x0)), ft_loadg(wt + k * n_pe), i_s);
+        if (shared) {
+            /* the nodes are sorted by s = sin²(φ − φ*): stop at the first past every lane's
+             * support s < (1 − x0)/A2 (for x0 ≥ 1, at once) */
+            const float support = (1.0f - x0) / a2;
+            int k = 0;
+            for (; k < n_k && s_min[k] < support; ++k)
+                i_s = ft_fma(ft_powx(&a, ft_fma(a2, ft_loadg(s2 + k * n_pe), x0)), ft_loadg(wt + k * n_pe), i_s);
 #ifdef FT_COUNT_NODES /* bench/bench_speed.py: the nodes each cell evaluated, instead of I_s */
-        i_s = (ft_f)(float)k;
+            i_s = (ft_f)(float)k;
 #endif
-        const long q2 = pair_off2[q];
-        if (q2 >= 0) { /* the swapped pair (θ_V, θ_L): the same sum, its own ρ_L */
-            const float rho2 = pair_rho2[q];
-#if FT_SPEC_COS
-            const ft_f i_s2 = i_s * rho2;
-#else
-            const ft_f i_s2 = i_s;
-#endif
-#if FT_BRDF
-            ft_put_cell(rho2 * jn_v, i_s2, rho2, inv_cl_v, lanes, to, tm, q2, pair_moff2[q], out_d, out_s);
-#else
-            ft_put_cell(rho2 * jn_v, i_s2, rho2, 0.0f, lanes, to, tm, q2, pair_moff2[q], out_d, out_s);
+            const long q2 = pair_off2[q];
+            if (q2 >= 0) { /* the swapped pair (θ_V, θ_L): the same sum, its own ρ_L */
+                const float rho2 = pair_rho2[q];
+                const ft_f i_s2 = spec_cos ? i_s * rho2 : i_s;
+                ft_put_cell(rho2 * jn_v, i_s2, rho2, brdf, inv_cl_v, lanes, to, tm, q2, pair_moff2[q], out_d, out_s);
+            }
+            if (spec_cos)
+                i_s *= rho_l;
+        } else {
+            ft_dirs d;
+            d.theta_l = pf[FT_P_THETA_L];
+            d.theta_v = pf[FT_P_THETA_V];
+            d.phi_l = phi_l;
+            d.phi_e = ft_load(phe);
+            d.l_t = pf[FT_P_L_T];
+            d.rho_l = rho_l;
+            d.v_t = pf[FT_P_V_T];
+            d.rho_v = pf[FT_P_RHO_V];
+            ft_lobe lb = ft_make_lobe(&d, &a);
+            for (int j = 0; j < FT_N_ARCS; ++j)
+                i_s += ft_spec_integral(&lb, &d, ft_load(seg[2 * j]), ft_load(seg[2 * j + 1]));
+            i_s *= ft_load(inv_den);
+#if FT_N_FLOORS
+            ft_f s0 = ft_lobe_at(&lb, -lb.peak) * cos(d.phi_e) * ft_load(fl);
+            if (spec_cos)
+                s0 *= rho_l * cos(d.phi_l);
+            i_s += s0;
 #endif
         }
-#if FT_SPEC_COS
-        i_s *= rho_l;
 #endif
-#else
-        i_d = rho_l * jn_v;
-        ft_dirs d;
-        d.theta_l = pf[0];
-        d.theta_v = pf[1];
-        d.phi_l = phi_l;
-        d.phi_e = ft_load(phe);
-        d.l_t = pf[2];
-        d.rho_l = rho_l;
-        d.v_t = pf[4];
-        d.rho_v = pf[5];
-        ft_lobe lb = ft_make_lobe(&d, FT_N_REAL);
-        for (int j = 0; j < FT_N_ARCS; ++j)
-            i_s += ft_spec_integral(&lb, &d, ft_load(seg[2 * j]), ft_load(seg[2 * j + 1]));
-        i_s *= ft_load(inv_den);
-#if FT_N_FLOORS
-        ft_f s0 = ft_lobe_at(&lb, -lb.peak) * cos(d.phi_e) * ft_load(fl);
-#if FT_SPEC_COS
-        s0 *= rho_l * cos(d.phi_l);
-#endif
-        i_s += s0;
-#endif
-#endif
-#if FT_BRDF
-        ft_put_cell(i_d, i_s, rho_l, inv_cl_v, lanes, to, tm, pair_off[q], pair_moff[q], out_d, out_s);
-#else
-        ft_put_cell(i_d, i_s, rho_l, 0.0f, lanes, to, tm, pair_off[q], pair_moff[q], out_d, out_s);
-#endif
+        ft_put_cell(i_d, i_s, rho_l, brdf, inv_cl_v, lanes, to, tm, pair_off[q], pair_moff[q], out_d, out_s);
     }
 }
+
+/* The entry points: shared nodes or per-cell quadrature, times the power's three ways
+ * (fibertab.h ft_powx; fibertab/tabulate/fast.py main_kernel_name picks one). PoCL compiles a
+ * kernel on its first launch, so a table compiles only the one it uses. */
+#define FT_MAIN_ENTRY(name, shared, mode)                                                        \
+    __kernel void name(__global const float *pair_f, __global const long *pair_off,             \
+                       __global const long *pair_moff, __global const float *pair_rho2,         \
+                       __global const long *pair_off2, __global const long *pair_moff2,         \
+                       const int n_pair, __global const long *tri_off,                          \
+                       __global const long *tri_moff, const int t0, const int n_pe,             \
+                       __global const float *hdr, __global const float *node_s2,                \
+                       __global const float *node_w, __global const int *n_nodes,               \
+                       __constant const float *args, __global ft_out_t *out_d,                  \
+                       __global ft_out_t *out_s)                                                \
+    {                                                                                           \
+        ft_tabulate_main(pair_f, pair_off, pair_moff, pair_rho2, pair_off2, pair_moff2, n_pair, \
+                         tri_off, tri_moff, t0, n_pe, hdr, node_s2, node_w, n_nodes, args,      \
+                         out_d, out_s, shared, mode);                                           \
+    }
+FT_MAIN_ENTRY(ft_tabulate_fast_int, 1, 0)
+FT_MAIN_ENTRY(ft_tabulate_fast_real, 1, 1)
+FT_MAIN_ENTRY(ft_tabulate_fast_big, 1, 2)
+#if FT_N_ARCS
+FT_MAIN_ENTRY(ft_tabulate_cells_int, 0, 0)
+FT_MAIN_ENTRY(ft_tabulate_cells_real, 0, 1)
+FT_MAIN_ENTRY(ft_tabulate_cells_big, 0, 2)
+#endif
 
 #endif /* FT_FAST */
 #endif /* FT_TAB_H */

@@ -3,10 +3,10 @@
 #include "fibertab.h"
 
 void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
-              float n, float p0, float p1, ft_f *i_d, ft_f *i_s)
+              const ft_args *arg, ft_f *i_d, ft_f *i_s)
 {
     ft_dirs d = ft_make_dirs(theta_l, phi_l, theta_v, phi_e);
-    ft_lobe lb = ft_make_lobe(&d, n);
+    ft_lobe lb = ft_make_lobe(&d, arg);
 
     /* (5): H = 2 sin β; low fibres at (2ka, 0), high ones at ((2k+1)a, H), a = 2 cos β */
     H = clamp(H, 0.0f, FT_SQRT3);
@@ -29,8 +29,6 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
 }
 
 /* The tile for the tabulation kernels (ft_tab.h), in scalars: its period and its arcs. */
-#define FT_N_ARCS 2
-#define FT_MAX_OCC 4
 
 FT_INLINE float ft_tile_period(float H, float p0, float p1)
 {

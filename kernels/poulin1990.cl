@@ -3,11 +3,11 @@
 #include "fibertab.h"
 
 void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
-              float n, float p0, float p1, ft_f *i_d, ft_f *i_s)
+              const ft_args *arg, ft_f *i_d, ft_f *i_s)
 {
-    float d_sp = p0, h = p1;
+    float d_sp = arg->p0, h = arg->p1;
     ft_dirs d = ft_make_dirs(theta_l, phi_l, theta_v, phi_e);
-    ft_lobe lb = ft_make_lobe(&d, n);
+    ft_lobe lb = ft_make_lobe(&d, arg);
     ft_f J = 0.0f, S = 0.0f;
 
     /* cylinder 0, exposed where cos φ > −h, hidden by its neighbours at ±d */
@@ -26,9 +26,8 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
         ft_f cl = cos(phi_l), ce = cos(phi_e);
         J += cl * ce * len;
         ft_f s0 = ft_lobe_at(&lb, -lb.peak) * ce;
-#if FT_SPEC_COS
-        s0 *= d.rho_l * cl;
-#endif
+        if (arg->spec_cos)
+            s0 *= d.rho_l * cl;
         S += s0 * len;
     }
 
@@ -38,9 +37,6 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
 }
 
 /* The tile for the tabulation kernels (ft_tab.h): cylinder 0 and the floor to its right. */
-#define FT_N_ARCS 1
-#define FT_N_FLOORS 1
-#define FT_MAX_OCC 2
 
 FT_INLINE float ft_tile_period(float H, float p0, float p1)
 {

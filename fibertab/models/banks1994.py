@@ -55,8 +55,12 @@ class Banks1994(Model):
         i_s = np.where(pos, np.power(np.where(pos, base, 1.0), params.exponent), 0.0)
         return i_d, i_s
 
-    def kernel_options(self, params: Params) -> dict[str, int]:
+    def kernel_flags(self, params: Params) -> dict[str, int]:
         return {}
+
+    def pair_diffuse(self, params: Params, rho_l: Array) -> Array:
+        assert isinstance(params, Banks1994Params)
+        return np.power(rho_l, params.compensation)  # (2.1)
 
     def kernel_args(self, params: Params) -> tuple[float, float, float]:
         assert isinstance(params, Banks1994Params)

@@ -88,19 +88,28 @@ class Model:
     has_height: ClassVar[bool] = False
     #: what each parameter means, for help texts
     parameter_help: ClassVar[dict[str, str]] = {}
-    #: (arcs, floor segments) of one period of the profile, as the model's .cl file declares
-    #: them (FT_N_ARCS, FT_N_FLOORS) for the fast tabulation kernel; (0, 0): no profile
+    #: (arcs, floor segments) of one period of the profile, which the model's .cl file
+    #: enumerates (ft_tile_arc, ft_tile_floor) and the kernels get as FT_N_ARCS, FT_N_FLOORS;
+    #: (0, 0): no profile
     tile_segments: ClassVar[tuple[int, int]] = (0, 0)
+    #: the most occluders of one arc or floor segment (FT_MAX_OCC)
+    tile_occluders: ClassVar[int] = 1
 
     def intensities(self, d: Dirs, H: Array, params: Params) -> tuple[Array, Array]:
         """(I_d, I_s), the cosine-weighted diffuse and specular values (MODEL.md §7)."""
         raise NotImplementedError
 
-    def kernel_options(self, params: Params) -> dict[str, int]:
-        """Compile-time ``-D`` options of the kernel."""
+    def kernel_flags(self, params: Params) -> dict[str, int]:
+        """The switches of the kernel's argument block (kernels/fibertab.h ft_args): the
+        Blinn lobe and the n·L factor of the specular."""
         lobe = getattr(params, "lobe", "phong")
-        return {"FT_LOBE_BLINN": int(lobe == "blinn"),
-                "FT_SPEC_COS": int(bool(getattr(params, "spec_cos", False)))}
+        return {"blinn": int(lobe == "blinn"), "spec_cos": int(bool(getattr(params, "spec_cos", False)))}
+
+    def pair_diffuse(self, params: Params, rho_l: Array) -> Array | None:
+        """For a model without a profile (``tile_segments == (0, 0)``), whose values depend on
+        (θ_L, θ_V) alone: the diffuse I_d at ρ_L = cos θ_L, which the fast kernel takes from
+        the pair data; None for a model with a profile."""
+        return None
 
     def kernel_args(self, params: Params) -> tuple[float, float, float]:
         """The run-time scalar arguments (exponent, p0, p1) of the kernel."""

@@ -42,7 +42,8 @@ class Hast2006(Model):
     citation = "A. Hast, A model for anisotropic shading of fibers with varying topology, SCCG 2006"
     params_type = Hast2006Params
     has_height = True
-    tile_segments = (2, 0)  # kernels/hast2006.cl: FT_N_ARCS, FT_N_FLOORS
+    tile_segments = (2, 0)  # the arcs and floors of kernels/hast2006.cl ft_tile_*
+    tile_occluders = 4
     parameter_help = {
         "exponent": "specular exponent n ≥ 0",
         "lobe": "specular lobe: phong (R·V, default) or blinn (n·h)",

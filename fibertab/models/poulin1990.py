@@ -54,7 +54,8 @@ class Poulin1990(Model):
     title = "Poulin–Fournier cylinders (flat topology)"
     citation = "P. Poulin, A. Fournier, A model for anisotropic reflection, SIGGRAPH 1990"
     params_type = Poulin1990Params
-    tile_segments = (1, 1)  # kernels/poulin1990.cl: FT_N_ARCS, FT_N_FLOORS
+    tile_segments = (1, 1)  # the arcs and floors of kernels/poulin1990.cl ft_tile_*
+    tile_occluders = 2
     parameter_help = {
         "exponent": "specular exponent n ≥ 0",
         "lobe": "specular lobe: phong (R·V, default) or blinn (n·h)",

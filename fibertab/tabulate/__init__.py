@@ -22,10 +22,10 @@ Importing this package loads NumPy only: pyopencl loads when a runtime is first 
 
 from __future__ import annotations
 
-from fibertab.tabulate.build import QuadratureRule, kernel_defines
+from fibertab.tabulate.build import PROGRAM_KINDS, QuadratureRule, kernel_args, program_defines
 from fibertab.tabulate.direct import DEFAULT_CHUNK, evaluate_cl
 from fibertab.tabulate.engine import KERNELS, tabulate, workspace_bytes
-from fibertab.tabulate.fast import SHARED_NODES, SQUARING_MAX, SharedNodes, fast_kernel_defines
+from fibertab.tabulate.fast import SHARED_NODES, SQUARING_MAX, FastPlan, SharedNodes, fast_plan, power_mode
 from fibertab.tabulate.reference import tabulate_reference
 from fibertab.tabulate.spec import (DEFAULT_HEIGHTS, DEFAULT_PHI_E, DEFAULT_PHI_L, DEFAULT_RECIPROCAL_PHI,
                                     DEFAULT_RECIPROCAL_THETA, DEFAULT_SAMPLING, DEFAULT_THETA_L,
@@ -34,7 +34,8 @@ from fibertab.tabulate.spec import (DEFAULT_HEIGHTS, DEFAULT_PHI_E, DEFAULT_PHI_
 
 __all__ = [
     "TableSpec", "Tabulated", "make_spec", "tabulate", "tabulate_reference", "evaluate_cl", "storage_grid",
-    "can_mirror", "quarter_spec", "workspace_bytes", "kernel_defines", "fast_kernel_defines", "SharedNodes",
+    "can_mirror", "quarter_spec", "workspace_bytes", "kernel_args", "program_defines", "PROGRAM_KINDS", "fast_plan",
+    "FastPlan", "power_mode", "SharedNodes",
     "SHARED_NODES", "QuadratureRule", "QUANTITIES", "PRECISIONS", "SAMPLINGS", "KERNELS", "SQUARING_MAX",
     "DEFAULT_CHUNK", "DEFAULT_SAMPLING", "DEFAULT_THETA_L", "DEFAULT_PHI_L", "DEFAULT_THETA_V", "DEFAULT_PHI_E",
     "DEFAULT_RECIPROCAL_THETA", "DEFAULT_RECIPROCAL_PHI", "DEFAULT_HEIGHTS",

@@ -1,14 +1,27 @@
-"""The build options the tabulation kernels share: a model's ``-D`` options for its parameters
-and quantity, and the specular quadrature rule of the per-cell integration."""
+"""What the tabulation kernels are built with and what they are called with.
+
+A program's ``-D`` build options (:func:`program_defines`) depend on the model, the kernel kind
+and the output precision only: the layouts of :mod:`fibertab.tabulate.layout`, the model's tile
+sizes and fixed polynomial constants. Every parameter value (the exponent, the lobe, n·L, the
+quantity, the quadrature rule) goes into the argument block of :func:`kernel_args`, so that one
+build per (model, kernel kind, device) serves every exponent, and PoCL's cache keeps it across
+processes."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
+from fibertab.errors import ParameterError
 from fibertab.models.base import Model, Params
+from fibertab.tabulate import layout
 from fibertab.tabulate.opencl import c_floats
+
+#: the programs of a model: "direct" (kernels/ft_entry.h, libm powers), "setup" (the fast
+#: kernel's per-(H, φ) and per-triple passes, one item per row) and "main" (its main pass)
+PROGRAM_KINDS = ("direct", "setup", "main")
 
 
 @dataclass(frozen=True)
@@ -31,16 +44,34 @@ class QuadratureRule:
             return cls(8, (0.0, 2.5))
         return cls(6, (0.0, 1.5, 4.0))
 
-    def options(self) -> dict[str, str]:
+    def args(self) -> dict[str, object]:
+        """The rule's slots of the argument block (kernels/fibertab.h ft_spec_side)."""
         x, w = np.polynomial.legendre.leggauss(self.nodes)
-        return {"FT_GL_N": str(self.nodes), "FT_GL_X": c_floats(x), "FT_GL_W": c_floats(w),
-                "FT_N_BREAKS": str(len(self.breaks)), "FT_BREAKS": c_floats(self.breaks)}
+        return {"q_n": self.nodes, "q_nb": len(self.breaks), "q_x": x, "q_w": w, "q_b": self.breaks}
 
 
+def kernel_args(model: Model, params: Params, quantity: str, **extra: object) -> NDArray[np.float32]:
+    """The argument block (:data:`fibertab.tabulate.layout.ARGS`) of a model's kernels for these
+    parameters and quantity; ``extra`` fills further slots (the fast kernel's power and nodes)."""
+    if quantity not in ("intensity", "brdf"):
+        raise ParameterError(f"unknown quantity {quantity!r}; choose 'intensity' or 'brdf'")
+    n, p0, p1 = (float(v) for v in model.kernel_args(params))
+    values: dict[str, object] = {"n": n, "p0": p0, "p1": p1, "brdf": int(quantity == "brdf"),
+                                 **model.kernel_flags(params),
+                                 **QuadratureRule.for_exponent(n).args(), **extra}
+    return layout.ARGS.pack(values)
 
-def kernel_defines(model: Model, params: Params, quantity: str) -> dict[str, object]:
-    """The ``-D`` build options of a model's program for these parameters and quantity."""
-    defines: dict[str, object] = dict(model.kernel_options(params))
-    defines["FT_BRDF"] = int(quantity == "brdf")
-    defines.update(QuadratureRule.for_exponent(model.kernel_args(params)[0]).options())
+
+def program_defines(model: Model, kind: str = "direct", precision: str = "float") -> dict[str, object]:
+    """The ``-D`` build options of one of a model's programs (:data:`PROGRAM_KINDS`); none of
+    them depends on a parameter value."""
+    if kind not in PROGRAM_KINDS:
+        raise ParameterError(f"unknown program kind {kind!r}; choose one of: {', '.join(PROGRAM_KINDS)}")
+    n_arcs, n_floors = model.tile_segments
+    defines: dict[str, object] = {**layout.ARGS.defines(), "FT_N_ARCS": n_arcs,
+                                  "FT_N_FLOORS": n_floors, "FT_MAX_OCC": model.tile_occluders}
+    if kind != "direct":
+        from fibertab.tabulate.fast import fast_program_defines
+
+        defines.update(fast_program_defines(model, precision))
     return defines

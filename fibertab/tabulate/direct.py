@@ -10,7 +10,7 @@ from fibertab.errors import KernelError, ParameterError
 from fibertab.models import get_model
 from fibertab.models.base import Params
 from fibertab.tabulate._pages import output_array
-from fibertab.tabulate.build import kernel_defines
+from fibertab.tabulate.build import kernel_args, program_defines
 from fibertab.tabulate.opencl import Runtime, get_runtime
 from fibertab.tabulate.spec import QUANTITIES, Progress, TableSpec, Tabulated, can_mirror, quarter_spec
 
@@ -27,8 +27,7 @@ def _launch_chunks(spec: TableSpec, rt: Runtime, chunk: int):
     import pyopencl as cl
 
     model = spec.model_obj
-    prg = rt.program(model.name, kernel_defines(model, spec.params, spec.quantity))
-    n, p0, p1 = model.kernel_args(spec.params)
+    prg = rt.program(model.name, program_defines(model, "direct"))
     nh, ntl, ntv, npl, npe = spec.storage_shape
     total = spec.cells
     mf = cl.mem_flags
@@ -36,6 +35,9 @@ def _launch_chunks(spec: TableSpec, rt: Runtime, chunk: int):
     consts = [cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(v, dtype=f32))
               for v in (spec.axis("theta_l").samples, spec.axis("phi_l").samples,
                         spec.axis("theta_v").samples, spec.axis("phi_e").samples, spec.heights)]
+    args = cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                     hostbuf=kernel_args(model, spec.params, spec.quantity))
+    consts.append(args)
     chunk = max(1, min(int(chunk), total))
     sets = [({c: np.empty(chunk, dtype=f32) for c in spec.channels},
              {c: cl.Buffer(rt.ctx, mf.WRITE_ONLY, size=chunk * 4) for c in spec.channels})
@@ -46,9 +48,9 @@ def _launch_chunks(spec: TableSpec, rt: Runtime, chunk: int):
         for k, offset in enumerate(range(0, total, chunk)):
             count = min(chunk, total - offset)
             staging, dev = sets[k % 2]
-            knl(rt.queue, rt.global_size(count), None, *consts,
+            knl(rt.queue, rt.global_size(count), None, *consts[:5],
                 np.int32(ntl), np.int32(npl), np.int32(ntv), np.int32(npe),
-                np.int64(offset), np.int32(count), f32(n), f32(p0), f32(p1),
+                np.int64(offset), np.int32(count), args,
                 dev["diffuse"], dev["specular"])
             events = [cl.enqueue_copy(rt.queue, staging[c][:count], dev[c], is_blocking=False)
                       for c in spec.channels]
@@ -116,7 +118,7 @@ def evaluate_cl(
     rt = runtime if runtime is not None else get_runtime()
     if quantity not in QUANTITIES:
         raise ParameterError(f"unknown quantity {quantity!r}; choose one of: {', '.join(QUANTITIES)}")
-    prg = rt.program(m.name, kernel_defines(m, params, quantity))
+    prg = rt.program(m.name, program_defines(m, "direct"))
     arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float32) for x in (theta_l, phi_l, theta_v, phi_e, H)))
     shape = arrays[0].shape
     count = int(np.prod(shape))
@@ -126,9 +128,8 @@ def evaluate_cl(
     ins = [cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(a).ravel())
            for a in arrays]
     outs = [cl.Buffer(rt.ctx, mf.WRITE_ONLY, size=count * 4) for _ in range(2)]
-    n, p0, p1 = m.kernel_args(params)
-    f32 = np.float32
-    cl.Kernel(prg, "ft_evaluate")(rt.queue, rt.global_size(count), None, *ins, np.int32(count), f32(n), f32(p0), f32(p1), *outs)
+    ins.append(cl.Buffer(rt.ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=kernel_args(m, params, quantity)))
+    cl.Kernel(prg, "ft_evaluate")(rt.queue, rt.global_size(count), None, *ins[:5], np.int32(count), ins[5], *outs)
     res = [np.empty(count, np.float32) for _ in range(2)]
     for r, b in zip(res, outs):
         cl.enqueue_copy(rt.queue, r, b, is_blocking=True)

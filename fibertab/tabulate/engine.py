@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from fibertab.errors import ParameterError
 from fibertab.tabulate.direct import DEFAULT_CHUNK, _tabulate_direct
-from fibertab.tabulate.fast import _MAX_TRIPLES, _PAIR_FLOATS, _tabulate_fast, fast_kernel_defines
+from fibertab.tabulate import layout
+from fibertab.tabulate.fast import _MAX_TRIPLES, _tabulate_fast, fast_plan
 from fibertab.tabulate.opencl import Runtime, get_runtime
 from fibertab.tabulate.spec import Progress, TableSpec, Tabulated
 
@@ -47,9 +48,9 @@ def workspace_bytes(spec: TableSpec, kernel: str = "fast", chunk: int | None = N
         c = max(1, min(int(DEFAULT_CHUNK if chunk is None else chunk), spec.cells))
         return 2 * 2 * len(spec.channels) * 4 * c
     model = spec.model_obj
-    k_max = int(fast_kernel_defines(model, spec.params, spec.quantity)["FT_K_MAX"])
+    k_max = fast_plan(model, spec.params, spec.quantity).k_max
     nh, ntl, ntv, npl, npe = spec.storage_shape
     n_tri = nh * npl * npe
     batch = min(n_tri, max(npe, (_MAX_TRIPLES // npe) * npe))
     return (batch * (k_max * 8 + 14 * 4) + n_tri * 20 + nh * (npl + npe) * 16
-            + ntl * ntv * (_PAIR_FLOATS * 4 + 16))
+            + ntl * ntv * (layout.PAIR.size * 4 + 16))

@@ -4,6 +4,7 @@ the launches that write the output in place."""
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -13,7 +14,8 @@ from numpy.typing import NDArray
 from fibertab.errors import KernelError
 from fibertab.models.base import Model, Params
 from fibertab.tabulate._pages import _can_populate_late, _populate, output_array
-from fibertab.tabulate.build import kernel_defines
+from fibertab.tabulate import layout
+from fibertab.tabulate.build import kernel_args, program_defines
 from fibertab.tabulate.opencl import Runtime, c_floats
 from fibertab.tabulate.spec import Progress, TableSpec, Tabulated, _symmetric
 
@@ -52,8 +54,9 @@ class SharedNodes:
 
 
 SHARED_NODES = SharedNodes()
-#: floats per (θ_L, θ_V) pair handed to the fast kernel
-_PAIR_FLOATS = 8
+#: the largest exponent the models accept (fibertab.models.base.check_exponent): the node slots'
+#: capacity of a build covers it
+MAX_EXPONENT = 1e5
 #: triples per launch of the fast kernel, at most
 _MAX_TRIPLES = 1 << 14
 
@@ -81,49 +84,85 @@ def _log2_1mx_over_x(x: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.where(x == 0.0, -1.0 / math.log(2.0), np.log1p(-safe) / (math.log(2.0) * safe))
 
 
-def _pow_defines(n: float) -> dict[str, object]:
-    """How the fast kernels raise to the power n (kernels/fibertab.h ft_powx)."""
-    if n.is_integer() and n <= SQUARING_MAX:
-        # bases whose power is below 2^-100 count as 0 (no denormals in the squaring)
-        b_min = 2.0 ** (-100.0 / n) if n > 0 else 0.0
-        return {"FT_N_INT": int(n), "FT_N_BITS": int(n).bit_length(), "FT_B_MIN": f"{b_min:.9e}f"}
-    defines: dict[str, object] = {}
+@functools.lru_cache(maxsize=None)
+def _fixed_polynomials() -> dict[str, object]:
+    """The power's polynomials that no exponent changes (kernels/fibertab.h ft_exp2_neg,
+    ft_pow_real): 2^f on [−½, ½] and log2(1 + u)/u on [√½ − 1, √2 − 1]."""
     # relative errors ε of log2 and exp2 move S by at most ε·|y|·2^y ≤ ε/e absolute (y = n log2 b):
     # 1e-6 is 4e-7, far below float32's own n·3e-8 and the 2e-5 tolerance
     exp2_c = _fit(np.exp2, -0.5, 0.5, 1e-6)
-    defines.update({"FT_EXP2_N": exp2_c.size, "FT_EXP2_C": c_floats(exp2_c)})
-    if n > SQUARING_MAX:
-        cut = 24.0 / n
-        q = _fit(_log2_1mx_over_x, 0.0, cut, 2e-9)
-        defines.update({"FT_LOG1P_N": q.size, "FT_LOG1P_C": c_floats(q), "FT_X_CUT": f"{cut:.9e}f"})
-    else:
-        lo, hi = math.sqrt(0.5) - 1.0, math.sqrt(2.0) - 1.0
-        c = _fit(lambda u: -_log2_1mx_over_x(-u), lo, hi, 1e-6)
-        defines.update({"FT_LOG2_N": c.size, "FT_LOG2_C": c_floats(c)})
-    return defines
+    lo, hi = math.sqrt(0.5) - 1.0, math.sqrt(2.0) - 1.0
+    log2_c = _fit(lambda u: -_log2_1mx_over_x(-u), lo, hi, 1e-6)
+    return {"FT_EXP2_N": exp2_c.size, "FT_EXP2_C": c_floats(exp2_c),
+            "FT_LOG2_N": log2_c.size, "FT_LOG2_C": c_floats(log2_c), "FT_LOG1P_N": layout.LOG1P_TERMS}
 
 
-def fast_kernel_defines(model: Model, params: Params, quantity: str, precision: str = "float",
-                        rule: SharedNodes = SHARED_NODES) -> dict[str, object]:
-    """The ``-D`` build options of the fast tabulation kernels (kernels/ft_tab.h)."""
-    defines = kernel_defines(model, params, quantity)
+#: the power's three ways (kernels/fibertab.h ft_powx), as the main kernels' names end
+POWER_MODES = ("int", "real", "big")
+
+
+def power_mode(n: float) -> str:
+    """How the fast kernels raise to the power n: "int" (binary powering, whole n ≤ 128),
+    "real" (log2/exp2, real n ≤ 128) or "big" (2^(n x Q(x)), n > 128)."""
+    if float(n).is_integer() and n <= SQUARING_MAX:
+        return "int"
+    return "real" if n <= SQUARING_MAX else "big"
+
+
+@functools.lru_cache(maxsize=256)
+def _log1p_fit(n: float) -> tuple[float, ...]:
+    """Q(x) = log2(1 − x)/x on [0, 24/n] to 2e-9 relative, padded to LOG1P_TERMS coefficients
+    (degree 7 suffices from n = 128 on, fewer for larger n)."""
+    q = _fit(_log2_1mx_over_x, 0.0, 24.0 / n, 2e-9, max_degree=layout.LOG1P_TERMS - 1)
+    return tuple(float(c) for c in q)
+
+
+def power_args(n: float) -> dict[str, object]:
+    """The power's slots of the argument block for exponent n (kernels/fibertab.h ft_args)."""
+    mode = power_mode(n)
+    out: dict[str, object] = {"mode": POWER_MODES.index(mode)}
+    if mode == "int":
+        # bases whose power is below 2^-100 count as 0 (no denormals in the squaring)
+        out.update({"n_int": int(n), "b_min": 2.0 ** (-100.0 / n) if n > 0 else 0.0})
+    elif mode == "big":
+        out.update({"x_cut": 24.0 / n, "log1p_c": _log1p_fit(float(n))})
+    return out
+
+
+def fast_program_defines(model: Model, precision: str = "float", rule: SharedNodes = SHARED_NODES) -> dict[str, object]:
+    """The ``-D`` build options that the fast kernels (kernels/ft_tab.h) add to
+    :func:`fibertab.tabulate.build.program_defines`: the fixed power polynomials, the layouts of
+    the pair data and the triple header, the shared nodes' Gauss–Legendre rule and growth, the
+    node slots' capacity (enough for every exponent up to 1e5) and the output's pixel type."""
+    n_arcs, n_floors = model.tile_segments
+    x, w = np.polynomial.legendre.leggauss(rule.nodes)
+    return {"FT_FAST": 1, **_fixed_polynomials(), **layout.PAIR.defines(), **layout.header(n_arcs).defines(),
+            "FT_Q_M": rule.nodes, "FT_Q_X": c_floats(x), "FT_Q_WT": c_floats(w),
+            "FT_Q_G": f"{rule.growth:.9e}f", "FT_K_CAP": max(1, rule.slots(MAX_EXPONENT, n_arcs, n_floors)),
+            "FT_OUT_HALF": int(precision == "half")}
+
+
+@dataclass(frozen=True)
+class FastPlan:
+    """How the fast kernel tabulates one parameter set: which main kernel, its node slots and
+    the argument block."""
+
+    shared: bool  # shared nodes per triple (else per-cell quadrature)
+    k_max: int  # node slots per triple
+    kernel: str  # the main kernel's name (kernels/ft_tab.h FT_MAIN_ENTRY)
+    args: NDArray[np.float32]
+
+
+def fast_plan(model: Model, params: Params, quantity: str, rule: SharedNodes = SHARED_NODES) -> FastPlan:
     n = float(model.kernel_args(params)[0])
-    defines["FT_FAST"] = 1
-    defines["FT_N_REAL"] = f"{n:.9e}f"
-    defines.update(_pow_defines(n))
     lobe = getattr(params, "lobe", "phong")
     n_arcs, n_floors = model.tile_segments
-    shared = n_arcs > 0 and rule.applies(lobe, n)  # a profile to integrate (not banks1994)
-    defines["FT_SHARED"] = int(shared)
-    if shared:
-        x, w = np.polynomial.legendre.leggauss(rule.nodes)
-        defines.update({"FT_Q_M": rule.nodes, "FT_Q_X": c_floats(x), "FT_Q_WT": c_floats(w),
-                        "FT_Q_W0": f"{rule.width(n):.9e}f", "FT_Q_G": f"{rule.growth:.9e}f",
-                        "FT_K_MAX": rule.slots(n, n_arcs, n_floors)})
-    else:
-        defines["FT_K_MAX"] = 1
-    defines["FT_OUT_HALF"] = int(precision == "half")
-    return defines
+    shared = n_arcs > 0 and rule.applies(lobe, n)  # a profile to integrate
+    k_max = rule.slots(n, n_arcs, n_floors) if shared else 1
+    kind = "fast" if shared or n_arcs == 0 else "cells"
+    args = kernel_args(model, params, quantity, **power_args(n), shared=int(shared),
+                       w0=rule.width(n) if shared else 0.0, k_max=k_max)
+    return FastPlan(shared, k_max, f"ft_tabulate_{kind}_{power_mode(n)}", args)
 
 
 @dataclass(frozen=True)
@@ -147,7 +186,7 @@ def _symmetry(spec: TableSpec, mirror: bool) -> _Symmetry:
 class _Pairs:
     """The (θ_L, θ_V) pairs the fast kernel computes (kernels/ft_tab.h ft_tabulate_fast)."""
 
-    floats: NDArray  # _PAIR_FLOATS per pair, float32
+    floats: NDArray  # layout.PAIR per pair, float32
     off: NDArray  # cell offset of the pair's row block
     moff: NDArray  # the T → −T image's, or −1
     rho2: NDArray  # ρ_L of the swapped pair (θ_V, θ_L)
@@ -171,14 +210,16 @@ def _pairs(spec: TableSpec, sym: _Symmetry, swap: bool) -> _Pairs:
         keep = (I_TV >= ntl - 1 - I_TL) & (I_TV <= I_TL)
         I_TL, I_TV = I_TL[keep], I_TV[keep]
     tl, tv = tl_all[I_TL], tv_all[I_TV]
-    f = np.empty((tl.size, _PAIR_FLOATS))
-    f[:, 0], f[:, 1] = tl, tv
-    f[:, 2], f[:, 3] = np.sin(tl), np.cos(tl)
-    f[:, 4], f[:, 5] = np.sin(tv), np.cos(tv)
-    f[:, 6] = 2.0 * np.sin(0.5 * (tl + tv)) ** 2  # x0 = 1 − cos(θ_L + θ_V)
-    f[:, 7] = 2.0 * f[:, 3] * f[:, 5]
-    if model.name == "banks1994":  # (2.1) ρ_L^p in the A2 slot (kernels/ft_tab.h)
-        f[:, 7] = np.power(f[:, 3], model.kernel_args(spec.params)[1])
+    slot = layout.PAIR.offsets
+    f = np.zeros((tl.size, layout.PAIR.size))
+    f[:, slot["theta_l"]], f[:, slot["theta_v"]] = tl, tv
+    f[:, slot["l_t"]], f[:, slot["rho_l"]] = np.sin(tl), np.cos(tl)
+    f[:, slot["v_t"]], f[:, slot["rho_v"]] = np.sin(tv), np.cos(tv)
+    f[:, slot["x0"]] = 2.0 * np.sin(0.5 * (tl + tv)) ** 2  # x0 = 1 − cos(θ_L + θ_V)
+    f[:, slot["a2"]] = 2.0 * f[:, slot["rho_l"]] * f[:, slot["rho_v"]]
+    diffuse = model.pair_diffuse(spec.params, f[:, slot["rho_l"]])
+    if diffuse is not None:  # a model without a profile: the diffuse of the pair alone
+        f[:, slot["diffuse"]] = diffuse
     row = npl * npe
     off = (I_TL * ntv + I_TV) * row
     moff = ((ntl - 1 - I_TL) * ntv + (ntv - 1 - I_TV)) * row if sym.t else np.full(off.size, -1)
@@ -218,24 +259,25 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
     import pyopencl as cl
 
     model = spec.model_obj
-    defines = {**fast_kernel_defines(model, spec.params, spec.quantity, spec.precision), **(extra_defines or {})}
-    prg_setup = rt.program(model.name, defines, width=1)
-    prg = rt.program(model.name, defines)
+    extra = extra_defines or {}
+    prg_setup = rt.program(model.name, {**program_defines(model, "setup"), **extra}, width=1)
+    prg = rt.program(model.name, {**program_defines(model, "main", spec.precision), **extra})
+    plan = fast_plan(model, spec.params, spec.quantity)
     n, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
     nh, ntl, ntv, npl, npe = spec.storage_shape
     sym = _symmetry(spec, mirror)
     # the θ_L ↔ θ_V swap of the shared-node sum, where both θ axes are the same
-    swap = (sym.t and bool(defines["FT_SHARED"])
+    swap = (sym.t and plan.shared
             and np.array_equal(spec.axis("theta_l").samples, spec.axis("theta_v").samples))
     pairs = _pairs(spec, sym, swap)
     tri_h, tri_pl, tri_pe, tri_off, tri_moff = _triples(spec, sym)
     n_pair, n_tri = pairs.off.size, tri_off.size
     # (θ_L, θ_V) cells per pair on average, times the B → −B image: cells each triple fills
     cells_per_triple = pairs.cells * (2 if sym.b else 1)
-    k_max = int(defines["FT_K_MAX"])
+    k_max = plan.k_max
     n_arcs, n_floors = model.tile_segments
     n_seg = n_arcs + n_floors  # intervals per (H, φ) (kernels/ft_tab.h FT_N_SEG)
-    hdr_floats = 6 + 2 * n_arcs  # a triple's header (FT_HDR)
+    hdr_floats = layout.header(n_arcs).size  # a triple's header (FT_HDR)
 
     # map the output's pages batch by batch, each while the kernel computes the batch before it
     late = _can_populate_late()
@@ -265,12 +307,18 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
         b_rho2, b_poff2, b_pmoff2 = buf(pairs.rho2), buf(pairs.off2), buf(pairs.moff2)
         b_th, b_tpl, b_tpe = buf(tri_h), buf(tri_pl), buf(tri_pe)
         b_toff, b_tmoff = buf(tri_off), buf(tri_moff)
+        b_args = buf(plan.args)
+        # one work item per work-group on CPUs: PoCL's own choices packed whole rows into few
+        # groups (a core idle, the default table 10x slower) and gave each setup group of many
+        # items private node lists of their own (2.5x slower); and a local size that depends on
+        # the table would compile each kernel again for each new size
+        cpu = rt.info.kind == "cpu"
         # per (H, φ): the visible interval of every arc and floor, φ_L rows then φ_E rows
         phis = np.concatenate([ph_l, ph_e])
         b_seg = scratch(nh * phis.size * max(n_seg, 1) * 8)
         if n_seg:
             cl.Kernel(prg_setup, "ft_setup_arcs")(
-                rt.queue, (nh * phis.size,), None, buf(phis), np.int32(phis.size), b_hs,
+                rt.queue, (nh * phis.size,), (1,) if cpu else None, buf(phis), np.int32(phis.size), b_hs,
                 np.int32(nh), p0, p1, b_seg)
         # whole (H, φ_L) rows of triples per launch: about `chunk` cells, at most
         # _MAX_TRIPLES triples (which bounds the nodes' memory)
@@ -290,12 +338,9 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
         cl.enqueue_fill_buffer(rt.queue, b_w, np.float32(0.0), 0, batch * k_max * 4)
         cl.enqueue_fill_buffer(rt.queue, b_nn, np.int32(0), 0, batch * 4)
         setup = cl.Kernel(prg_setup, "ft_setup_triples")
-        main = cl.Kernel(prg, "ft_tabulate_fast")
+        main = cl.Kernel(prg, plan.kernel)
         n_blocks = -(-npe // rt.vector_width)
-        # one work item per work-group on CPUs: PoCL's own choices packed whole rows into few
-        # groups (a core idle, the default table 10x slower) and gave each setup group of many
-        # items private node lists of their own (2.5x slower)
-        local = (1, 1) if rt.info.kind == "cpu" else None
+        local = (1, 1) if cpu else None
         block = ntl * ntv * npl * npe  # cells of one H slice
 
         def map_batch(t0: int) -> None:
@@ -309,11 +354,11 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
             count = min(batch, n_tri - t0)
             setup(rt.queue, (count // row,), None if local is None else (1,), b_th, b_tpl, b_tpe,
                   np.int32(t0), np.int32(count // row),
-                  b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1,
+                  b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1, b_args,
                   b_hdr, b_s2, b_w, b_nn)
             main(rt.queue, (n_blocks, count // row), local, b_pair, b_poff, b_pmoff, b_rho2,
                  b_poff2, b_pmoff2, np.int32(n_pair), b_toff, b_tmoff, np.int32(t0), np.int32(npe), b_hdr, b_s2,
-                 b_w, b_nn, p0, p1, *outs)
+                 b_w, b_nn, b_args, *outs)
             rt.queue.flush()
             map_batch(t0 + batch)  # while the device computes this one
             if progress is not None:
