@@ -80,7 +80,8 @@ typedef struct {
     int blinn;        /* 1: Blinn n·h lobe, 0: Phong R·V */
     int spec_cos;     /* 1: the lobe times n·L (reciprocal specular) */
     int brdf;         /* 1: store f = I / (N·L) instead of the intensity I */
-    int mode;         /* ft_powx: 0 squaring, 1 log2/exp2, 2 log1p (set by the kernel entry) */
+    int mode;         /* ft_powx: 0 squaring (switch), 1 log2/exp2, 2 log1p, 3 squaring (loop);
+                       * a constant of each kernel entry (ft_tab.h), so the others fold away */
     int n_int;        /* n, when mode 0 */
     float b_min;      /* bases below count as 0 (mode 0) */
     float x_cut;      /* (1 − x)^n = 0 from x ≥ x_cut on (mode 2) */
@@ -134,14 +135,15 @@ FT_INLINE ft_args ft_unpack(__constant const float *args)
 
 /* (1 − x)^n for x ≥ 0 (0 where x ≥ 1), in one of three ways chosen on the host (a->mode,
  * a constant of each kernel entry, so that the other two fold away):
- *   0, integer n ≤ 128: binary powering of 1 − x from n's top bit down, n a run-time value
- *                       (⌊log2 n⌋ squarings and popcount(n) − 1 products, as the unrolled
- *                       constant loop of 0.2.0); rounding 1 − x costs n·3e-8 relative;
+ *   0, integer n ≤ 128: repeated squaring of 1 − x, through a switch on the run-time n to
+ *                       the unrolled code of each constant n (what 0.2.0 built per exponent);
+ *                       rounding 1 − x costs n·3e-8 relative;
  *   2, n > 128:         2^(n x Q(x)), Q(x) = log2(1 − x)/x fitted on [0, x_cut] (the host fits
  *                       it per n, FT_LOG1P_N coefficients), exact in x where 1 − x would
  *                       round; 0 beyond x_cut = 24/n (S < e^−24);
  *   1, real n ≤ 128:    2^(n log2(1 − x)), log2 through the float's exponent and a fitted
- *                       polynomial of its mantissa (fixed for every n). */
+ *                       polynomial of its mantissa (fixed for every n);
+ *   3, integer n ≤ 128: mode 0 by a run-time loop over n's bits (the per-cell kernels). */
 __constant float ft_exp2_c[FT_EXP2_N] = FT_EXP2_C;
 __constant float ft_log2_c[FT_LOG2_N] = FT_LOG2_C;
 
@@ -166,17 +168,53 @@ FT_INLINE ft_f ft_pow_big(const ft_args *a, ft_f x)
     return x >= a->x_cut ? (ft_f)0.0f : ft_exp2_neg(a->n * x * q);
 }
 
+/* q^k for a constant k ≤ 255 (k is a literal at every call below): repeated squaring, whose bit
+ * tests fold away and whose squarings past k's top bit are dead code */
+FT_INLINE ft_f ft_pow_k(ft_f q, const int k)
+{
+    ft_f p = (ft_f)1.0f;
+#pragma unroll
+    for (int i = 0; i < 8; ++i) {
+        if ((k >> i) & 1)
+            p *= q;
+        q *= q;
+    }
+    return p;
+}
+
+#define FT_POW_CASE(k) case k: return ft_pow_k(q, k);
+#define FT_POW_CASE8(k) FT_POW_CASE(k) FT_POW_CASE(k + 1) FT_POW_CASE(k + 2) FT_POW_CASE(k + 3) \
+    FT_POW_CASE(k + 4) FT_POW_CASE(k + 5) FT_POW_CASE(k + 6) FT_POW_CASE(k + 7)
+#define FT_POW_CASE64(k) FT_POW_CASE8(k) FT_POW_CASE8(k + 8) FT_POW_CASE8(k + 16) FT_POW_CASE8(k + 24) \
+    FT_POW_CASE8(k + 32) FT_POW_CASE8(k + 40) FT_POW_CASE8(k + 48) FT_POW_CASE8(k + 56)
+
 FT_INLINE ft_f ft_pow_int(const ft_args *a, ft_f x)
 {
     /* bases below b_min = 2^(−100/n) count as 0: their powers (< 1e−30) would otherwise end in
      * denormals, which cost x86 cores a hundred cycles or more each */
+    ft_f q = 1.0f - x;
+    q = q > a->b_min ? q : (ft_f)0.0f;
+    /* n is a run-time value: one jump (the same every time, so predicted) to the code of its
+     * constant case, 0 ≤ n ≤ 128 */
+    switch (a->n_int) {
+        FT_POW_CASE64(0)
+        FT_POW_CASE64(64)
+        FT_POW_CASE(128)
+    }
+    return (ft_f)0.0f;
+}
+
+/* The same by a run-time loop over n's bits, from the top one down (⌊log2 n⌋ squarings,
+ * popcount(n) − 1 products): small code, for the per-cell kernels, where the power is a small
+ * part of each node's work and the switch would be copied into every inlined lobe evaluation. */
+FT_INLINE ft_f ft_pow_loop(const ft_args *a, ft_f x)
+{
     const int n = a->n_int;
     ft_f q = 1.0f - x;
     q = q > a->b_min ? q : (ft_f)0.0f;
     if (n == 0)
         return (ft_f)1.0f;
     ft_f p = q;
-    /* the top bit is p = q; then per lower bit one squaring and, where it is set, a product */
     for (int i = 30 - clz(n); i >= 0; --i) {
         p *= p;
         if ((n >> i) & 1)
@@ -209,8 +247,11 @@ FT_INLINE ft_f ft_powx(const ft_args *a, ft_f x)
         return ft_pow_int(a, x);
     if (a->mode == 1)
         return ft_pow_real(a, x);
-    return ft_pow_big(a, x);
+    if (a->mode == 2)
+        return ft_pow_big(a, x);
+    return ft_pow_loop(a, x);
 }
+
 #endif /* FT_FAST */
 
 /* Fibre-frame quantities of one (L, V) pair (1.2). */

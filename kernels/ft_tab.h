@@ -231,6 +231,7 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
 #endif /* FT_W == 1 */
 
 /* ---- the main pass: FT_W (θ_L, θ_V) pairs of one triple per work item ------------------- */
+#ifndef FT_SETUP_ONLY /* the setup program (fibertab/tabulate/fast.py) holds the passes above only */
 
 #if FT_OUT_HALF
 typedef half ft_out_t;
@@ -444,10 +445,11 @@ FT_MAIN_ENTRY(ft_tabulate_fast_int, 1, 0)
 FT_MAIN_ENTRY(ft_tabulate_fast_real, 1, 1)
 FT_MAIN_ENTRY(ft_tabulate_fast_big, 1, 2)
 #if FT_N_ARCS
-FT_MAIN_ENTRY(ft_tabulate_cells_int, 0, 0)
+FT_MAIN_ENTRY(ft_tabulate_cells_int, 0, 3)
 FT_MAIN_ENTRY(ft_tabulate_cells_real, 0, 1)
 FT_MAIN_ENTRY(ft_tabulate_cells_big, 0, 2)
 #endif
+#endif /* FT_SETUP_ONLY */
 
 #endif /* FT_FAST */
 #endif /* FT_TAB_H */

@@ -32,17 +32,20 @@ def test_unknown_model_lists_the_valid_names():
         get_model("ward1992")
 
 
-def test_quadrature_options_are_gauss_legendre():
+def test_quadrature_rule_is_gauss_legendre_in_the_argument_block():
+    """The rule travels in the kernels' argument block (layout.ARGS), in float32."""
     import numpy as np
 
+    from fibertab.tabulate import layout
+
     rule = QuadratureRule(nodes=6, breaks=(0.0, 2.0))
-    opts = rule.options()
-    x = np.array([float(v.rstrip("f")) for v in opts["FT_GL_X"].strip("{}").split(",")])
-    w = np.array([float(v.rstrip("f")) for v in opts["FT_GL_W"].strip("{}").split(",")])
+    block = layout.ARGS.pack(rule.args())
+    at = layout.ARGS.offsets
     ref_x, ref_w = np.polynomial.legendre.leggauss(6)
-    np.testing.assert_allclose(x, ref_x, atol=1e-9)
-    np.testing.assert_allclose(w, ref_w, atol=1e-9)
-    assert opts["FT_N_BREAKS"] == "2"
+    np.testing.assert_allclose(block[at["q_x"]:at["q_x"] + 6], ref_x, atol=1e-7)
+    np.testing.assert_allclose(block[at["q_w"]:at["q_w"] + 6], ref_w, atol=1e-7)
+    assert (block[at["q_n"]], block[at["q_nb"]]) == (6, 2)
+    assert list(block[at["q_b"]:at["q_b"] + 2]) == [0.0, 2.0]
 
 
 def test_nothing_heavy_at_import():

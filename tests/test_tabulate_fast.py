@@ -20,7 +20,7 @@ import pytest
 from fibertab.axes import Axis, angle_axis, chebyshev_axis, height_axis, inset_axis
 from fibertab.errors import ParameterError
 from fibertab.models import MODELS
-from fibertab.tabulate import (SHARED_NODES, TableSpec, fast_kernel_defines, make_spec,
+from fibertab.tabulate import (SHARED_NODES, TableSpec, fast_plan, make_spec,
                                storage_grid, tabulate, tabulate_reference)
 
 SQRT3 = math.sqrt(3.0)
@@ -213,12 +213,14 @@ def test_mirrors_fill_exact_images(runtime):
 
 def test_shared_nodes_rule():
     """The shared-node quadrature applies to the Phong lobe from MIN_EXPONENT on; its slots bound
-    every node the setup can place (a node list is cut, never overrun, at FT_K_MAX)."""
+    every node the setup can place (a node list is cut, never overrun, at k_max)."""
     model = MODELS["hast2006"]
     params = model.params_type
-    assert fast_kernel_defines(model, params(exponent=20.0), "intensity")["FT_SHARED"] == 1
-    assert fast_kernel_defines(model, params(exponent=1.0), "intensity")["FT_SHARED"] == 0
-    assert fast_kernel_defines(model, params(exponent=20.0, lobe="blinn"), "intensity")["FT_SHARED"] == 0
+    assert fast_plan(model, params(exponent=20.0), "intensity").kernel == "ft_tabulate_fast_int"
+    assert fast_plan(model, params(exponent=1.0), "intensity").kernel == "ft_tabulate_cells_int"
+    assert fast_plan(model, params(exponent=20.0, lobe="blinn"), "intensity").kernel == "ft_tabulate_cells_int"
+    assert fast_plan(model, params(exponent=20.5), "intensity").kernel == "ft_tabulate_fast_real"
+    assert fast_plan(model, params(exponent=200.0), "intensity").kernel == "ft_tabulate_fast_big"
     for n in (4.0, 20.0, 1e4, 1e5):
         w0 = SHARED_NODES.width(n)
         # pieces of one side reach π: w0·g^(k−1) ≥ π within the slots per side
@@ -232,28 +234,30 @@ def test_unknown_kernel_is_refused(runtime):
 
 
 def test_pow_polynomials_are_accurate():
-    """The fitted log2/exp2 polynomials of the real-exponent powers (kernels/fibertab.h)."""
-    from fibertab.tabulate.fast import _pow_defines
+    """The fitted log2/exp2 polynomials of the real-exponent powers (kernels/fibertab.h): the
+    fixed ones (build options) and the per-n log1p fit of the argument block."""
+    from fibertab.tabulate.fast import _fixed_polynomials, power_args
 
     def coeffs(text):
         return np.array([float(v.rstrip("f")) for v in text.strip("{}").split(",")])
 
-    for n in (2.5, 20.5, 200.7, 1e4):
-        d = _pow_defines(n)
-        exp2 = np.polynomial.Polynomial(coeffs(d["FT_EXP2_C"]))
-        f = np.linspace(-0.5, 0.5, 1001)
-        assert np.max(np.abs(exp2(f) / np.exp2(f) - 1)) < 1.2e-6
-        if "FT_LOG1P_C" in d:
-            q = np.polynomial.Polynomial(coeffs(d["FT_LOG1P_C"]))
-            x = np.linspace(1e-9, float(d["FT_X_CUT"].rstrip("f")), 1001)
-            approx = np.exp2(n * x * q(x))
-            assert np.max(np.abs(approx / np.exp(n * np.log1p(-x)) - 1)) < 1e-5
-        else:
-            p = np.polynomial.Polynomial(coeffs(d["FT_LOG2_C"]))
-            u = np.linspace(math.sqrt(0.5) - 1, math.sqrt(2) - 1, 1001)
-            assert np.max(np.abs(u * p(u) - np.log2(1 + u))) < 1e-6
-    d = _pow_defines(20.0)
-    assert (d["FT_N_INT"], d["FT_N_BITS"]) == (20, 5) and float(d["FT_B_MIN"].rstrip("f")) ** 20 == pytest.approx(2.0 ** -100)
+    d = _fixed_polynomials()
+    exp2 = np.polynomial.Polynomial(coeffs(d["FT_EXP2_C"]))
+    f = np.linspace(-0.5, 0.5, 1001)
+    assert np.max(np.abs(exp2(f) / np.exp2(f) - 1)) < 1.2e-6
+    p = np.polynomial.Polynomial(coeffs(d["FT_LOG2_C"]))
+    u = np.linspace(math.sqrt(0.5) - 1, math.sqrt(2) - 1, 1001)
+    assert np.max(np.abs(u * p(u) - np.log2(1 + u))) < 1e-6
+    for n in (128.5, 200.7, 1e4, 1e5):
+        a = power_args(n)
+        assert a["mode"] == 2
+        q = np.polynomial.Polynomial(np.asarray(a["log1p_c"], dtype=np.float32).astype(np.float64))
+        x = np.linspace(1e-9, a["x_cut"], 1001)
+        approx = np.exp2(n * x * q(x))
+        assert np.max(np.abs(approx / np.exp(n * np.log1p(-x)) - 1)) < 1e-5
+    a = power_args(20.0)
+    assert (a["mode"], a["n_int"]) == (0, 20) and a["b_min"] ** 20 == pytest.approx(2.0 ** -100)
+    assert power_args(20.5)["mode"] == 1
 
 
 def test_batches_do_not_change_the_table(runtime):
@@ -282,16 +286,3 @@ def test_equal_theta_axes_use_the_swap(params, quantity, runtime):
     if params.get("spec_cos"):  # ρ_L of the float32 angle the kernel sees (tan θ ≈ 1000 at the poles)
         s = s / np.cos(TL.astype(np.float32).astype(np.float64))
     np.testing.assert_allclose(s, s.transpose(0, 2, 1, 3, 4), rtol=1e-6, atol=0)  # a few float32 roundings
-
-
-@pytest.mark.parametrize("model", list(MODELS))
-def test_tile_segments_match_the_kernel(model):
-    """The host sizes the fast kernel's buffers from Model.tile_segments; each .cl declares them."""
-    import re
-
-    from fibertab.tabulate.opencl import kernel_dir
-
-    src = (kernel_dir() / f"{model}.cl").read_text()
-    arcs = int(re.search(r"#define FT_N_ARCS (\d+)", src).group(1))
-    floors = re.search(r"#define FT_N_FLOORS (\d+)", src)
-    assert MODELS[model].tile_segments == (arcs, int(floors.group(1)) if floors else 0)

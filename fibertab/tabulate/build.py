@@ -9,6 +9,7 @@ processes."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,8 +47,13 @@ class QuadratureRule:
 
     def args(self) -> dict[str, object]:
         """The rule's slots of the argument block (kernels/fibertab.h ft_spec_side)."""
-        x, w = np.polynomial.legendre.leggauss(self.nodes)
+        x, w = _gauss_legendre(self.nodes)
         return {"q_n": self.nodes, "q_nb": len(self.breaks), "q_x": x, "q_w": w, "q_b": self.breaks}
+
+
+@functools.lru_cache(maxsize=None)
+def _gauss_legendre(nodes: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    return np.polynomial.legendre.leggauss(nodes)
 
 
 def kernel_args(model: Model, params: Params, quantity: str, **extra: object) -> NDArray[np.float32]:
@@ -67,11 +73,18 @@ def program_defines(model: Model, kind: str = "direct", precision: str = "float"
     them depends on a parameter value."""
     if kind not in PROGRAM_KINDS:
         raise ParameterError(f"unknown program kind {kind!r}; choose one of: {', '.join(PROGRAM_KINDS)}")
+    return dict(_program_defines(model, kind, precision))
+
+
+@functools.lru_cache(maxsize=None)
+def _program_defines(model: Model, kind: str, precision: str) -> dict[str, object]:
     n_arcs, n_floors = model.tile_segments
     defines: dict[str, object] = {**layout.ARGS.defines(), "FT_N_ARCS": n_arcs,
                                   "FT_N_FLOORS": n_floors, "FT_MAX_OCC": model.tile_occluders}
     if kind != "direct":
         from fibertab.tabulate.fast import fast_program_defines
 
-        defines.update(fast_program_defines(model, precision))
+        defines.update(fast_program_defines(model, "float" if kind == "setup" else precision))
+        if kind == "setup":
+            defines["FT_SETUP_ONLY"] = 1
     return defines

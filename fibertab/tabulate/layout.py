@@ -8,6 +8,7 @@ back from a built kernel."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Mapping
 
 import numpy as np
@@ -22,7 +23,7 @@ class Layout:
     length_name: str  # the define of the total length
     slots: tuple[tuple[str, int], ...]
 
-    @property
+    @cached_property
     def offsets(self) -> dict[str, int]:
         out, at = {}, 0
         for name, count in self.slots:
@@ -30,9 +31,13 @@ class Layout:
             at += count
         return out
 
-    @property
+    @cached_property
     def size(self) -> int:
         return sum(count for _, count in self.slots)
+
+    @cached_property
+    def _counts(self) -> dict[str, int]:
+        return dict(self.slots)
 
     def defines(self) -> dict[str, int]:
         d = {f"FT_{self.prefix}_{name.upper()}": off for name, off in self.offsets.items()}
@@ -46,7 +51,7 @@ class Layout:
         if unknown:
             raise KeyError(f"no slots {sorted(unknown)} in the {self.prefix} layout")
         out = np.zeros(self.size, np.float32)
-        counts = dict(self.slots)
+        counts = self._counts
         for name, v in values.items():
             arr = np.atleast_1d(np.asarray(v, dtype=np.float64))
             if arr.size > counts[name]:
