@@ -115,7 +115,12 @@ def models(as_json: bool) -> None:
 
 
 @click.command(context_settings=CONTEXT)
-def devices() -> None:
+@click.option("--warm", is_flag=True,
+              help="Also build and compile every model's kernels on the device (default: PoCL's) into the "
+                   "OpenCL driver's cache, so that later exports and sweeps start without compiling "
+                   "(e.g. in a Dockerfile or at a worker's start).")
+@click.option("--device", metavar="SPEC", help="The device --warm builds for: P:D, cpu, gpu, or part of its name.")
+def devices(warm: bool, device: str | None) -> None:
     """List the OpenCL devices; the default one is marked with *."""
     from fibertab.tabulate.opencl import list_devices, select_device
 
@@ -126,3 +131,17 @@ def devices() -> None:
         raise _fail(exc) from None
     for info in found:
         click.echo(("* " if info.index == default.index else "  ") + info.describe())
+    if not warm:
+        if device is not None:
+            raise click.UsageError("--device applies with --warm")
+        return
+    from fibertab.tabulate import warm_up
+    from fibertab.tabulate.opencl import Runtime
+
+    try:
+        rt = Runtime(device)
+        n, seconds = warm_up(rt)
+    except FibertabError as exc:
+        raise _fail(exc) from None
+    click.echo(f"{n} kernels of {len(fibertab.MODELS)} models ready on {rt.info.name} in {seconds:.1f} s "
+               f"(building and compiling: {rt.build_seconds:.1f} s)")

@@ -87,9 +87,11 @@ def _summary(result: Any, wall: float) -> None:
                 click.echo(f"{r['name']:<{width}}  {'FAILED':<7} {r.get('error')}")
     cells = sum(r["cells"] for r in ok)
     size = sum(r.get("bytes", 0) for r in ok)
+    build = sum(r.get("timings", {}).get("build_s", 0.0) for r in rows)
     click.echo(f"{len(ok)} written, {len(result.skipped)} already done, {result.failed} failed; "
                f"{cells} cells, {_size(size)} in {wall:.1f} s "
-               f"({len(ok) / max(wall, 1e-9):.2f} tables/s, {cells / max(wall, 1e-9) / 1e6:.2f} M cells/s)")
+               f"({len(ok) / max(wall, 1e-9):.2f} tables/s, {cells / max(wall, 1e-9) / 1e6:.2f} M cells/s); "
+               f"kernel builds {build:.1f} s, summed over the workers")
 
 
 @click.command("sweep", context_settings=CONTEXT)

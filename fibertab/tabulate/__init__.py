@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from fibertab.tabulate.build import PROGRAM_KINDS, QuadratureRule, kernel_args, program_defines
 from fibertab.tabulate.direct import DEFAULT_CHUNK, evaluate_cl
-from fibertab.tabulate.engine import KERNELS, tabulate, workspace_bytes
+from fibertab.tabulate.engine import KERNELS, tabulate, warm_up, workspace_bytes
 from fibertab.tabulate.fast import SHARED_NODES, SQUARING_MAX, FastPlan, SharedNodes, fast_plan, power_mode
 from fibertab.tabulate.reference import tabulate_reference
 from fibertab.tabulate.spec import (DEFAULT_HEIGHTS, DEFAULT_PHI_E, DEFAULT_PHI_L, DEFAULT_RECIPROCAL_PHI,
@@ -33,7 +33,7 @@ from fibertab.tabulate.spec import (DEFAULT_HEIGHTS, DEFAULT_PHI_E, DEFAULT_PHI_
                                     can_mirror, make_spec, quarter_spec, storage_grid)
 
 __all__ = [
-    "TableSpec", "Tabulated", "make_spec", "tabulate", "tabulate_reference", "evaluate_cl", "storage_grid",
+    "TableSpec", "Tabulated", "make_spec", "tabulate", "warm_up", "tabulate_reference", "evaluate_cl", "storage_grid",
     "can_mirror", "quarter_spec", "workspace_bytes", "kernel_args", "program_defines", "PROGRAM_KINDS", "fast_plan",
     "FastPlan", "power_mode", "SharedNodes",
     "SHARED_NODES", "QuadratureRule", "QUANTITIES", "PRECISIONS", "SCHEMES", "KERNELS", "SQUARING_MAX",

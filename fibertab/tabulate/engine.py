@@ -1,15 +1,26 @@
 """Sampling a spec on an OpenCL device: :func:`tabulate` hands it to the fast kernel
-(:mod:`fibertab.tabulate.fast`) or the direct one (:mod:`fibertab.tabulate.direct`), and
-:func:`workspace_bytes` says what either needs beyond its output."""
+(:mod:`fibertab.tabulate.fast`) or the direct one (:mod:`fibertab.tabulate.direct`),
+:func:`workspace_bytes` says what either needs beyond its output, and :func:`warm_up` builds
+and compiles every kernel ahead (``fibertab devices --warm``).
+
+Builds: a program depends on the model, the kernel kind and the precision only
+(:func:`fibertab.tabulate.build.program_defines`), and PoCL compiles each of its kernels on the
+first launch. So the first table of a kernel in a process first runs a table of 2⁴ cells through
+the same kernel: what that costs is the build (from PoCL's cache, ~0.05 s, or compiled, ~1 s),
+counted in :attr:`Runtime.build_seconds`, and the table's own time is its tabulation."""
 
 from __future__ import annotations
 
+import time
+from typing import Iterator
+
 from fibertab.errors import ParameterError
-from fibertab.tabulate.direct import DEFAULT_CHUNK, _tabulate_direct
+from fibertab.models import MODELS, Model, Params
 from fibertab.tabulate import layout
+from fibertab.tabulate.direct import DEFAULT_CHUNK, _tabulate_direct, evaluate_cl
 from fibertab.tabulate.fast import _MAX_TRIPLES, _tabulate_fast, fast_plan
 from fibertab.tabulate.opencl import Runtime, get_runtime
-from fibertab.tabulate.spec import Progress, TableSpec, Tabulated
+from fibertab.tabulate.spec import PRECISIONS, QUANTITIES, Progress, TableSpec, Tabulated, make_spec
 
 #: the tabulation kernels: "fast" (kernels/ft_tab.h, the default) and "direct" (ft_entry.h)
 KERNELS = ("fast", "direct")
@@ -35,9 +46,68 @@ def tabulate(
     if kernel not in KERNELS:
         raise ParameterError(f"unknown kernel {kernel!r}; choose one of: {', '.join(KERNELS)}")
     rt = runtime if runtime is not None else get_runtime()
+    _compile(spec, rt, kernel)
     if kernel == "fast":
         return _tabulate_fast(spec, rt, chunk, progress, mirror)
     return _tabulate_direct(spec, rt, DEFAULT_CHUNK if chunk is None else chunk, progress, mirror)
+
+
+def _kernel_key(spec: TableSpec, kernel: str) -> tuple[str, ...]:
+    """What a tabulation compiles: the model's program of this kind and the kernel it launches."""
+    if kernel == "direct":
+        return (spec.model, "direct")
+    return (spec.model, fast_plan(spec.model_obj, spec.params, spec.quantity).kernel, spec.precision)
+
+
+def _tiny(spec: TableSpec) -> TableSpec:
+    """A 2⁴ (× 2) table that takes the same kernels as ``spec``."""
+    m = spec.model_obj
+    return make_spec(m.name, spec.params, theta_l=2, phi_l=2, theta_v=2, phi_e=2,
+                     heights=2 if m.has_height else None, quantity=spec.quantity, precision=spec.precision)
+
+
+def _compile(spec: TableSpec, rt: Runtime, kernel: str) -> bool:
+    """Build and compile the kernels ``spec`` takes, once per runtime, by a tiny table through
+    them; its time goes to ``rt.build_seconds``. True if it ran."""
+    key = _kernel_key(spec, kernel)
+    if key in rt.compiled:
+        return False
+    before, t0 = rt.build_seconds, time.perf_counter()
+    tiny = _tiny(spec)
+    if kernel == "fast":
+        _tabulate_fast(tiny, rt, None, None, True)
+    else:
+        _tabulate_direct(tiny, rt, DEFAULT_CHUNK, None, True)
+    rt.build_seconds = before + time.perf_counter() - t0
+    rt.compiled.add(key)
+    return True
+
+
+def _variants(model: Model) -> Iterator[Params]:
+    """Parameters that take each of a model's fast kernels (kernels/ft_tab.h FT_MAIN_ENTRY):
+    shared nodes and per-cell quadrature, each with the three ways of the power."""
+    names = model.params_type.names()
+    for n in (20.0, 20.5, 200.5):  # int, real, big
+        yield model.params_type(exponent=n)
+        if model.tile_segments[0]:
+            yield model.params_type(exponent=n / 10.0 if n < 100 else n,
+                                    **({"lobe": "blinn"} if n > 100 and "lobe" in names else {}))
+
+
+def warm_up(runtime: Runtime | None = None, models: list[str] | None = None) -> tuple[int, float]:
+    """Build and compile every kernel of ``models`` (default: all) on the runtime's device, for
+    both precisions and both quantities' paths, so that later processes find them in PoCL's
+    cache (e.g. in a Dockerfile or at a worker's start). Returns (kernels compiled here, seconds)."""
+    rt = runtime if runtime is not None else get_runtime()
+    t0, done = time.perf_counter(), 0
+    for name in models if models is not None else list(MODELS):
+        m = MODELS[name]
+        done += _compile(make_spec(name, None, quantity=QUANTITIES[0]), rt, "direct")
+        for params in _variants(m):
+            for precision in PRECISIONS:
+                done += _compile(make_spec(name, params, precision=precision), rt, "fast")
+        evaluate_cl(name, 0.1, 0.2, 0.3, 0.4, 0.5, runtime=rt)  # ft_evaluate
+    return done, time.perf_counter() - t0
 
 
 def workspace_bytes(spec: TableSpec, kernel: str = "fast", chunk: int | None = None) -> int:

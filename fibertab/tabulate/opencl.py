@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -156,6 +157,10 @@ class Runtime:
             raise DeviceError(f"cannot open OpenCL device {self.info.describe()}: {exc}") from None
         self._programs: dict[tuple[str, tuple[tuple[str, str], ...]], Any] = {}
         self._lock = threading.Lock()
+        #: seconds spent building programs and compiling kernels (fibertab.tabulate.engine)
+        self.build_seconds = 0.0
+        #: the kernels this runtime has compiled (fibertab.tabulate.engine._kernel_key)
+        self.compiled: set[tuple[str, ...]] = set()
         self.vector_width = self._vector_width()
 
     def _vector_width(self) -> int:
@@ -191,10 +196,12 @@ class Runtime:
             if not path.is_file():
                 raise KernelError(f"no kernel source {path}")
             options = [f"-I{self.kernel_dir}"] + [f"-D{k}={v}" for k, v in key[1]]
+            t0 = time.perf_counter()
             try:
                 prg = cl.Program(self.ctx, path.read_text()).build(options=options)
             except cl.Error as exc:
                 raise KernelError(f"building {path.name} for {self.info.name} failed:\n{exc}") from None
+            self.build_seconds += time.perf_counter() - t0
             self._programs[key] = prg
             return prg
 

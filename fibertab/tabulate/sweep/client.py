@@ -189,6 +189,7 @@ class _SlabTable:
     next_write: int = 0
     tabulate_s: float = 0.0
     write_s: float = 0.0
+    build_s: float = 0.0
     workers: set[str] = field(default_factory=set)
     device: str = ""
 
@@ -308,7 +309,8 @@ def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engin
                     emit(tab.job, {"status": "ok", "written_by": "client", "slabs": len(tab.ranges),
                                    "workers": sorted(tab.workers), "device": tab.device,
                                    "bytes": target.stat().st_size, "sha256": sha256_file(target),
-                                   "timings": {"tabulate_s": tab.tabulate_s, "write_s": tab.write_s,
+                                   "timings": {"build_s": tab.build_s, "tabulate_s": tab.tabulate_s,
+                                               "write_s": tab.write_s,
                                                "wall_s": wall}})
                 else:
                     emit(tab.job, {"status": "failed", "error": error, "slabs": len(tab.ranges)})
@@ -336,6 +338,7 @@ def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engin
                         return
                     tab.write_s += time.perf_counter() - t
                     tab.tabulate_s += r["tabulate_s"]
+                    tab.build_s += r.get("build_s", 0.0)
                     tab.workers.add(r["worker"])
                     h0, h1 = r["h"]
                     if on_cells is not None:

@@ -67,10 +67,12 @@ def run_table(name: str, spec: Any, folder: str, probe: str | None, device: str 
                        sha256=sha256_file(target), timings={"task_s": time.perf_counter() - t0})
             return row
         rt = get_runtime(device)
+        b0 = rt.build_seconds
         tab = tabulate(spec, rt, chunk=chunk)
         t1 = time.perf_counter()
         row["device"] = tab.device
-        timings = {"tabulate_s": t1 - t0}
+        build = rt.build_seconds - b0  # this worker's first table of a kernel builds it
+        timings = {"build_s": build, "tabulate_s": t1 - t0 - build}
         if shared:
             exrio.write_table(target, tab, overwrite=True)
             row.update(status="ok", written_by="worker", bytes=target.stat().st_size, sha256=sha256_file(target))
@@ -92,9 +94,11 @@ def run_slab(spec: Any, h0: int, h1: int, device: str | None, chunk: int) -> dic
     t0 = time.perf_counter()
     row: dict[str, Any] = {"worker": _worker_address(), "h": [h0, h1]}
     try:
-        tab = tabulate(slab_spec(spec, h0, h1), get_runtime(device), chunk=chunk)
-        row.update(status="ok", channels=tab.channels, device=tab.device)
+        rt = get_runtime(device)
+        b0 = rt.build_seconds
+        tab = tabulate(slab_spec(spec, h0, h1), rt, chunk=chunk)
+        row.update(status="ok", channels=tab.channels, device=tab.device, build_s=rt.build_seconds - b0)
     except FibertabError as exc:
         row.update(status="failed", error=str(exc))
-    row["tabulate_s"] = time.perf_counter() - t0
+    row["tabulate_s"] = time.perf_counter() - t0 - row.get("build_s", 0.0)
     return row
