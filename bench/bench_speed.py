@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-import fibertab.tabulate.direct as direct  # the module itself: the benchmark swaps its kernel_defines
-from fibertab.tabulate import KERNELS, QuadratureRule, fast_kernel_defines, make_spec, storage_grid, tabulate
+import fibertab.tabulate.direct as direct  # the module itself: the benchmark swaps its program_defines
+from fibertab.tabulate import KERNELS, QuadratureRule, fast_plan, make_spec, storage_grid, tabulate
 from fibertab.tabulate._pages import output_array
 from fibertab.tabulate.fast import _tabulate_fast
 from fibertab.tabulate.opencl import Runtime
@@ -163,7 +163,7 @@ def nodes_per_cell(spec, rt: Runtime) -> float:
     counts = tab.channels["specular"].astype(np.float64)
     # the nodes the setup placed per triple, for the setup's share of the work
     model = spec.model_obj
-    k_max = int(fast_kernel_defines(model, spec.params, spec.quantity)["FT_K_MAX"])
+    k_max = fast_plan(model, spec.params, spec.quantity).k_max
     _NODES_PER_TRIPLE[0] = min(float(counts.max()), k_max)
     return float(counts.mean())
 
@@ -180,12 +180,12 @@ def reference_rate(spec, sample: int, rng: np.random.Generator) -> float:
 
 def plain_inline_direct(spec, rt: Runtime) -> None:
     """The direct kernel built as in fibertab 0.1.0 (helpers not forced inline)."""
-    orig = direct.kernel_defines
-    direct.kernel_defines = lambda *a, **k: {**orig(*a, **k), "FT_PLAIN_INLINE": 1}
+    orig = direct.program_defines
+    direct.program_defines = lambda *a, **k: {**orig(*a, **k), "FT_PLAIN_INLINE": 1}
     try:
-        tabulate(spec, rt, kernel="direct")
+        direct._tabulate_direct(spec, rt, direct.DEFAULT_CHUNK, None, True)
     finally:
-        direct.kernel_defines = orig
+        direct.program_defines = orig
 
 
 def main() -> None:

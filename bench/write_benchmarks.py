@@ -32,6 +32,16 @@ kernel here is memory, not arithmetic: the default table's 272 MiB take about 0.
 and about 0.04 s to write (the line "output floor" below), of its whole time. Then a real
 exponent against the integer one, and a whole export: tabulation against the EXR write, which
 ZIP compression dominates."""),
+    ("Builds: first exports, a sweep over exponents, and the kernel speed against 0.2.0",
+     ["bench_builds.py"],
+     """0.2.0 built one OpenCL program per exponent; now a program depends on the model, the kernel
+kind and the precision only, and every parameter is a kernel argument (`bench/bench_builds.py`
+says how it is measured). 0.2.0's checkout (`git archive` of the commit before the change) and
+this one run in their own processes in the same run, interleaved, best of several rounds, each
+with its own PoCL cache: first with an empty one (cold), then warm. The sweep's "build" is
+what its worker spent building programs and compiling kernels (the first table of each kernel
+compiles it through a 2⁴-cell table; `fibertab devices --warm` does all of them ahead). Kernel
+speed in wall and CPU seconds (CPU: all threads of the process, steadier on a shared machine)."""),
     ("The same cells, whole table, both engines",
      ["bench_export.py"],
      "Both engines tabulate every cell of one small table; the ratio and their largest difference."),

@@ -37,6 +37,7 @@ FT_INLINE void ft_write(ft_f i_d, ft_f i_s, int first, int count, __global float
     }
 }
 
+#ifndef FT_FAST /* the direct programs; the fast ones (ft_tab.h) have kernels of their own */
 /* Cells are numbered in storage order (H, θ_L, θ_V, φ_L, φ_E), φ_E fastest; work item gid
  * computes cells offset + gid·FT_W + k, k < FT_W, of which the first `count` are stored. */
 __kernel void ft_tabulate(__constant float *th_l, __constant float *ph_l,
@@ -101,5 +102,7 @@ __kernel void ft_evaluate(__global const float *th_l, __global const float *ph_l
     ft_quantity(&a, theta_l, phi_l, &i_d, &i_s);
     ft_write(i_d, i_s, first, count, out_d, out_s);
 }
+
+#endif /* FT_FAST */
 
 #endif /* FT_ENTRY_H */
