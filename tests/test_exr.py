@@ -169,19 +169,28 @@ def test_missing_output_folder(small_tab, tmp_path):
 
 @pytest.mark.parametrize("exc", [KeyboardInterrupt, RuntimeError])
 def test_interrupted_write_leaves_nothing(small_tab, tmp_path, monkeypatch, exc):
-    import OpenEXR
+    """An interrupt (or an error) between two blocks of rows: the partial file goes."""
+    import contextlib
 
-    real_write = OpenEXR.File.write
+    real_stream = exrio.stream_table
 
-    def half_write(self, filename):
-        real_write(self, filename)
-        with open(filename, "r+b") as fh:  # a partial file under the temporary name
-            fh.truncate(100)
-        raise exc("interrupted")
+    @contextlib.contextmanager
+    def interrupted(*args, **kwargs):
+        with real_stream(*args, **kwargs) as write:
+            blocks = []
 
-    monkeypatch.setattr(OpenEXR.File, "write", half_write)
+            def write_then_stop(channels):
+                write(channels)
+                blocks.append(1)
+                if len(blocks) == 2:  # a partial file under the temporary name
+                    raise exc("interrupted")
+
+            yield write_then_stop
+
+    monkeypatch.setattr(exrio, "stream_table", interrupted)
+    monkeypatch.setattr(exrio, "WRITE_BLOCK_PIXELS", 64)
     target = tmp_path / "t.exr"
-    with pytest.raises((KeyboardInterrupt, TableFileError)):
+    with pytest.raises((KeyboardInterrupt, RuntimeError)):
         exrio.write_table(target, small_tab)
     assert not target.exists()
     assert list(tmp_path.iterdir()) == []  # the temporary file is gone too

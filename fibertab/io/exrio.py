@@ -141,26 +141,33 @@ def table_header(spec: Any, device: str, compression: str = "zip") -> dict[str, 
     return header
 
 
+#: pixels per channel written at once by :func:`write_table`: small enough that one block
+#: (compressed on every core) takes well under a second, so that an interrupt takes effect soon
+WRITE_BLOCK_PIXELS = 1 << 19
+
+
 def write_table(path: str | os.PathLike[str], tab: Any, *, overwrite: bool = False,
                 compression: str = "zip") -> Path:
-    """Write a :class:`~fibertab.tabulate.Tabulated` table to ``path`` atomically."""
-    OpenEXR = _openexr()
-    path = check_writable(path, overwrite)
+    """Write a :class:`~fibertab.tabulate.Tabulated` table to ``path`` atomically.
+
+    The rows go out in blocks of about :data:`WRITE_BLOCK_PIXELS` pixels (:func:`stream_table`,
+    which writes the same bytes as one call of OpenEXR would): Python handles a signal between
+    two blocks, so Ctrl-C or SIGTERM stops a large write within a fraction of a second, and the
+    partial file goes with its temporary name."""
+    _openexr()
     spec = tab.spec
     height, width = spec.image_shape
-    header = table_header(spec, tab.device, compression)
     channels = {}
     for name in spec.channels:
         img = np.ascontiguousarray(tab.channels[name]).reshape(height, width)
         if img.dtype != spec.dtype:
             img = img.astype(spec.dtype)
         channels[name] = img
-    with atomic_path(path, overwrite) as tmp:
-        try:
-            OpenEXR.File(header, channels).write(str(tmp))
-        except Exception as exc:  # OpenEXR's own errors are plain RuntimeErrors
-            raise TableFileError(f"writing '{path}' failed: {exc}") from None
-    return path
+    rows = max(1, WRITE_BLOCK_PIXELS // max(width, 1))
+    with stream_table(path, spec, tab.device, overwrite=overwrite, compression=compression) as write:
+        for r0 in range(0, height, rows):
+            write({name: img[r0:r0 + rows] for name, img in channels.items()})
+    return Path(path)
 
 
 def _scanline_header(header: dict[str, Any], spec: Any) -> dict[str, Any]:
