@@ -7,37 +7,47 @@
  *   ft_setup_triples  per (H, φ_L, φ_E):   visible ∩ lit intervals, the closed-form diffuse
  *                                          (§3.4), the normalisation (3.2) and the specular
  *                                          quadrature nodes, which do not depend on θ
- *   ft_tabulate_fast  per (θ_L, θ_V) pair of FT_W triples of one (H, φ_L) row (consecutive φ_E
- *                     in the lanes of a work item): per node one FMA, a max and the power, and
- *                     whole-vector stores of each value and its mirror images
+ *   ft_tabulate_fast_* / ft_tabulate_cells_*   the main pass (below), per (θ_L, θ_V) pair:
+ *                     per node one FMA, a max and the power, and whole-vector stores of each
+ *                     value and its mirror images
+ *
+ * Work items: ft_setup_arcs takes one (H, φ); ft_setup_triples one (H, φ_L) row of triples,
+ * its φ_E one after another; the main pass FT_W consecutive φ_E of one (H, φ_L) row (the
+ * lanes of its vectors; dimension 0 the block of the row, dimension 1 the row) over all the
+ * (θ_L, θ_V) pairs, one after another.
  *
  * Phong lobe, (1.2): R(φ)·V = cos(θ_L + θ_V) − 2 ρ_L ρ_V sin²(φ − φ*), φ* = (φ_L + φ_E)/2.
  * The peak φ* depends on the triple alone, and θ enters only through cos(θ_L + θ_V) and
  * A2 = 2 ρ_L ρ_V. So the quadrature nodes φ_k of (3.6) can be fixed per triple: graded pieces
- * from φ* outwards (first width FT_Q_W0 ~ the narrowest lobe that matters, each FT_Q_G times the
- * last), FT_Q_M Gauss–Legendre nodes each, which resolve every lobe width from FT_Q_W0 up to the
+ * from φ* outwards (first width w0 ~ the narrowest lobe that matters, each FT_Q_G times the
+ * last), FT_Q_M Gauss–Legendre nodes each, which resolve every lobe width from w0 up to the
  * whole arc. A node is stored as (sin²(φ_k − φ*), weight with cos(φ_k − φ_E) [cos(φ_k − φ_L)]
  * and 1/(P cos φ_E) folded in), and a cell's specular is Σ_k w_k (1 − x_k)^n with
  * x_k = x0 + A2 s_k, x0 = 2 sin²((θ_L + θ_V)/2) (the cancellation-free form of the direct kernel).
  *
  * Where the lobe's support edge (x = 1) can fall inside an arc with a kink or jump of low
  * order (Phong, n < SharedNodes.MIN_EXPONENT on the host side) and where the peak moves with
- * θ (Blinn), fixed nodes do not converge fast enough: FT_SHARED = 0 then integrates per cell, like the
- * direct kernel, over the triple's intervals (still without any visibility work per cell).
+ * θ (Blinn), fixed nodes do not converge fast enough: the ft_tabulate_cells_* kernels then
+ * integrate per cell, like the direct kernel, over the triple's intervals (still without any
+ * visibility work per cell).
  *
- * The setup kernels are built with FT_W = 1 (one (H, φ) or one (H, φ_L) row of triples per
- * work item); the main kernel with the device's width (docs/MODEL.md §3.5 has the maths). Build options besides those of fibertab.h:
- *   FT_N_ARCS, FT_N_FLOORS   the tile's arcs and floor segments (the model's .cl file)
- *   FT_SHARED                1: shared nodes (above); 0: per-cell quadrature
+ * One build serves every parameter value (docs/MODEL.md §3.5 has the maths): the exponent,
+ * the shared nodes' first width w0 and slots k_max, n·L and the quantity come in the argument
+ * block (fibertab.h ft_args); the main pass has an entry point per way of the power. Build
+ * options besides those of fibertab.h (fibertab/tabulate/fast.py fast_program_defines):
+ *   FT_N_ARCS, FT_N_FLOORS, FT_MAX_OCC   the tile's arcs, floor segments and occluders
+ *                                        (Model.tile_segments, Model.tile_occluders)
+ *   FT_P_*, FT_PAIR          slots of a (θ_L, θ_V) pair's data (fibertab/tabulate/layout.py PAIR)
+ *   FT_H_*, FT_HDR           slots of a triple's header (layout.py header)
  *   FT_Q_M, FT_Q_X, FT_Q_WT  Gauss–Legendre rule of one piece of the shared nodes
- *   FT_Q_W0, FT_Q_G          the first piece's width and the growth factor
- *   FT_K_MAX                 node slots per triple
- *   FT_N_REAL, FT_N_INT, FT_LOG1P_*, FT_LOG2_*, FT_EXP2_*   the power (fibertab.h ft_powx)
+ *   FT_Q_G                   the pieces' growth factor
+ *   FT_K_CAP                 node slots per triple that any exponent up to 1e5 can need
+ *   FT_SETUP_ONLY            the setup program: the setup kernels alone
  *   FT_OUT_HALF              1: store half floats (vstore_half, round to nearest even)
  */
 #ifndef FT_TAB_H
 #define FT_TAB_H
-#ifdef FT_FAST /* only the fast builds (fibertab.tabulate.fast_kernel_defines) */
+#ifdef FT_FAST /* only the fast builds (fibertab/tabulate/fast.py fast_program_defines) */
 
 #define FT_N_SEG (FT_N_ARCS + FT_N_FLOORS)
 #ifndef FT_OUT_HALF
@@ -47,7 +57,7 @@
 /* a triple's header: floats at hdr[t·FT_HDR + FT_H_*] (fibertab/tabulate/layout.py header) */
 
 #if FT_W == 1
-/* ---- setup passes: one (H, φ) or one triple per work item ------------------------------ */
+/* ---- setup passes: one (H, φ), or one (H, φ_L) row of triples, per work item ----------- */
 
 /* The visible interval of each arc and floor segment of the tile at H, towards φ: seg[s] =
  * (a, b), b ≤ a empty; arcs in φ, floors in x. */
@@ -230,7 +240,7 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
 }
 #endif /* FT_W == 1 */
 
-/* ---- the main pass: FT_W (θ_L, θ_V) pairs of one triple per work item ------------------- */
+/* ---- the main pass: FT_W consecutive φ_E of one (H, φ_L) row, all (θ_L, θ_V) pairs, per item */
 #ifndef FT_SETUP_ONLY /* the setup program (fibertab/tabulate/fast.py) holds the passes above only */
 
 #if FT_OUT_HALF
