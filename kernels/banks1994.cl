@@ -2,6 +2,7 @@
  * p0: the diffuse compensation exponent (1 = off). */
 #include "fibertab.h"
 
+#define FT_OWN_MODEL 1 /* no profile to integrate: the direct kernel's ft_model is this one */
 void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
               const ft_args *arg, ft_f *i_d, ft_f *i_s)
 {
@@ -15,15 +16,15 @@ void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
     *i_s = select((ft_f)0.0f, exp(arg->n * log1p(-fmin(x, 0.99999994f))), x < 1.0f);
 }
 
-/* For the tabulation kernels (ft_tab.h): no tile; each value depends on (θ_L, θ_V) alone. */
-
-FT_INLINE float ft_tile_period(float H, float p0, float p1)
+/* For the tabulation kernels (ft_tab.h): no tile (FT_N_ARCS = 0 from the host); each value
+ * depends on (θ_L, θ_V) alone. */
+FT_INLINE ft_f ft_tile_period(ft_f H, float p0, float p1)
 {
-    return 1.0f;
+    return (ft_f)1.0f;
 }
 
-FT_INLINE int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
-                       float *hi, float *ox, float *oy)
+FT_INLINE int ft_tile_arc(int j, ft_f H, float p0, float p1, ft_f *cx, ft_f *cy, ft_f *lo,
+                          ft_f *hi, ft_f *ox, ft_f *oy)
 {
     return 0;
 }

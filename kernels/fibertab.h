@@ -204,21 +204,20 @@ FT_INLINE ft_f ft_pow_int(const ft_args *a, ft_f x)
     return (ft_f)0.0f;
 }
 
-/* The same by a run-time loop over n's bits, from the top one down (⌊log2 n⌋ squarings,
- * popcount(n) − 1 products): small code, for the per-cell kernels, where the power is a small
- * part of each node's work and the switch would be copied into every inlined lobe evaluation. */
+/* The same by a run-time loop over n's bits, lowest first as ft_pow_k (and as 0.2.0's builds
+ * did, so the values are the same): small code, for the per-cell kernels, where the power is a
+ * small part of each node's work and the switch would be copied into every inlined lobe
+ * evaluation. */
 FT_INLINE ft_f ft_pow_loop(const ft_args *a, ft_f x)
 {
-    const int n = a->n_int;
+    int n = a->n_int;
     ft_f q = 1.0f - x;
     q = q > a->b_min ? q : (ft_f)0.0f;
-    if (n == 0)
-        return (ft_f)1.0f;
-    ft_f p = q;
-    for (int i = 30 - clz(n); i >= 0; --i) {
-        p *= p;
-        if ((n >> i) & 1)
+    ft_f p = (ft_f)1.0f;
+    for (; n > 0; n >>= 1) {
+        if (n & 1)
             p *= q;
+        q *= q;
     }
     return p;
 }
@@ -382,7 +381,7 @@ FT_INLINE void ft_visible_arc(ft_f cx, ft_f cy, ft_f lo, ft_f hi, const ft_f *ox
 
 /* The x-interval [*a, *b] of the floor segment [x0, x1] (y = 0) whose rays along φ_w miss
  * the circles (ox[i], oy[i]); each occluder cuts the end next to it. */
-FT_INLINE void ft_visible_floor(float x0, float x1, const float *ox, const float *oy, int n_occ,
+FT_INLINE void ft_visible_floor(ft_f x0, ft_f x1, const ft_f *ox, const ft_f *oy, int n_occ,
                              ft_f phi_w, ft_f *a, ft_f *b)
 {
     ft_f c;
@@ -396,8 +395,8 @@ FT_INLINE void ft_visible_floor(float x0, float x1, const float *ox, const float
         hi = select(hi, fmin(hi, ahead), s > 0.0f);
         lo = select(lo, fmax(lo, ahead), s < 0.0f);
         ft_i empty = hi <= lo;
-        if (oy[i] <= 0.0f) /* a vertical ray passes a circle centred at or below the floor */
-            empty = empty || s == 0.0f;
+        /* a vertical ray passes a circle centred at or below the floor */
+        empty = empty || (oy[i] <= 0.0f && s == 0.0f);
         ft_i cut_right = !empty && hi >= *b;
         ft_i cut_left = !empty && !cut_right && lo <= *a;
         *b = select(*b, fmin(*b, lo), cut_right);

@@ -1,14 +1,54 @@
 /* ft_entry.h: the kernels every model program exposes, written once.
  *
- * A model's .cl file defines
+ * A model's .cl file defines its tile, one period of the profile, once for every kernel:
+ *     ft_f ft_tile_period(ft_f H, float p0, float p1)              the period P
+ *     int ft_tile_arc(int j, ft_f H, float p0, float p1, ...)      arc j < FT_N_ARCS: centre,
+ *                                                                 exposed range, occluders
+ *     int ft_tile_floor(int j, ft_f H, float p0, float p1, ...)    floor j < FT_N_FLOORS
+ * from which ft_model below integrates the intensities (I_d, I_s) of MODEL.md §7 for FT_W
+ * cells at once (arg: the run-time arguments, fibertab.h ft_args); a model without a profile
+ * defines FT_OWN_MODEL and its own
  *     void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
  *                   const ft_args *arg, ft_f *i_d, ft_f *i_s)
- * returning the intensities (I_d, I_s) of MODEL.md §7 for FT_W cells at once (arg: the run-time
- * arguments, fibertab.h ft_args), then includes this file. Each work item handles FT_W
- * consecutive cells (or points).
+ * Then it includes this file. Each work item handles FT_W consecutive cells (or points).
  */
 #ifndef FT_ENTRY_H
 #define FT_ENTRY_H
+
+#ifndef FT_OWN_MODEL
+/* (3.2)–(3.6): the tile's visible-and-lit arcs (diffuse (3.4) and specular) and floor
+ * segments (normal N: cos φ_L cos φ_E, and the lobe at φ = 0), over P cos φ_E. */
+void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
+              const ft_args *arg, ft_f *i_d, ft_f *i_s)
+{
+    ft_dirs d = ft_make_dirs(theta_l, phi_l, theta_v, phi_e);
+    ft_lobe lb = ft_make_lobe(&d, arg);
+    ft_f J = 0.0f, S = 0.0f;
+    for (int j = 0; j < FT_N_ARCS; ++j) {
+        ft_f cx, cy, lo, hi, ox[FT_MAX_OCC], oy[FT_MAX_OCC];
+        int n_occ = ft_tile_arc(j, H, arg->p0, arg->p1, &cx, &cy, &lo, &hi, ox, oy);
+        ft_arc_terms(cx, cy, lo, hi, ox, oy, n_occ, &d, &lb, &J, &S);
+    }
+#if FT_N_FLOORS
+    for (int j = 0; j < FT_N_FLOORS; ++j) {
+        ft_f x0, x1, ox[FT_MAX_OCC], oy[FT_MAX_OCC], av, bv, al, bl;
+        int n_occ = ft_tile_floor(j, H, arg->p0, arg->p1, &x0, &x1, ox, oy);
+        ft_visible_floor(x0, x1, ox, oy, n_occ, d.phi_e, &av, &bv);
+        ft_visible_floor(x0, x1, ox, oy, n_occ, d.phi_l, &al, &bl);
+        ft_f len = fmax(0.0f, fmin(bv, bl) - fmax(av, al));
+        ft_f cl = cos(phi_l), ce = cos(phi_e);
+        J += cl * ce * len;
+        ft_f s0 = ft_lobe_at(&lb, -lb.peak) * ce;
+        if (arg->spec_cos)
+            s0 *= d.rho_l * cl;
+        S += s0 * len;
+    }
+#endif
+    ft_f den = ft_tile_period(H, arg->p0, arg->p1) * cos(phi_e);
+    *i_d = d.rho_l * J / den;
+    *i_s = S / den;
+}
+#endif
 
 /* intensity → stored quantity: f = I / (N·L) with N·L = cos θ_L cos φ_L (§7).
  * The intensities are bounded by [0, 1] exactly (a normalised average of n·L ≤ ρ_L ≤ 1 and

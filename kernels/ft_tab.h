@@ -238,6 +238,38 @@ __kernel void ft_setup_triples(__global const int *tri_h, __global const int *tr
                         &a, hdr, node_s2, node_w, n_nodes);
     }
 }
+/* The tile as the kernels see it (tests/test_kernel_layout.py holds it to the model's Python
+ * profile): per H, the period, then per arc (cx, cy, lo, hi, n_occ, ox[FT_MAX_OCC],
+ * oy[FT_MAX_OCC]) and per floor (x0, x1, n_occ, ox, oy), unused occluders 0. */
+#define FT_TILE_FLOATS (1 + FT_N_SEG * (5 + 2 * FT_MAX_OCC))
+__kernel void ft_probe_tile(__global const float *hs, const int n_h, const float p0,
+                            const float p1, __global float *out)
+{
+    int i = get_global_id(0);
+    if (i >= n_h)
+        return;
+    __global float *o = out + i * FT_TILE_FLOATS;
+    *o++ = ft_tile_period(hs[i], p0, p1);
+    for (int j = 0; j < FT_N_SEG; ++j) {
+        float c[4] = {0.0f, 0.0f, 0.0f, 0.0f}, ox[FT_MAX_OCC], oy[FT_MAX_OCC];
+        for (int k = 0; k < FT_MAX_OCC; ++k)
+            ox[k] = oy[k] = 0.0f;
+        int n_occ;
+        if (j < FT_N_ARCS)
+            n_occ = ft_tile_arc(j, hs[i], p0, p1, &c[0], &c[1], &c[2], &c[3], ox, oy);
+#if FT_N_FLOORS
+        else
+            n_occ = ft_tile_floor(j - FT_N_ARCS, hs[i], p0, p1, &c[0], &c[1], ox, oy);
+#endif
+        for (int k = 0; k < 4; ++k)
+            *o++ = c[k];
+        *o++ = (float)n_occ;
+        for (int k = 0; k < FT_MAX_OCC; ++k)
+            *o++ = ox[k];
+        for (int k = 0; k < FT_MAX_OCC; ++k)
+            *o++ = oy[k];
+    }
+}
 #endif /* FT_W == 1 */
 
 /* ---- the main pass: FT_W consecutive φ_E of one (H, φ_L) row, all (θ_L, θ_V) pairs, per item */

@@ -1,48 +1,27 @@
 /* hast2006.cl: Hast's varying topology, MODEL.md §5. Twin of fibertab/models/hast2006.py.
- * H: the height the high fibres have climbed, in [0, √3]. */
+ * H: the height the high fibres have climbed, in [0, √3].
+ *
+ * The tile (its period and arcs) for both the direct kernel (ft_entry.h ft_model) and the
+ * tabulation kernels (ft_tab.h); its sizes FT_N_ARCS = 2, FT_MAX_OCC = 4 come from the host
+ * (Hast2006.tile_segments, tile_occluders). */
 #include "fibertab.h"
 
-void ft_model(ft_f theta_l, ft_f phi_l, ft_f theta_v, ft_f phi_e, ft_f H,
-              const ft_args *arg, ft_f *i_d, ft_f *i_s)
-{
-    ft_dirs d = ft_make_dirs(theta_l, phi_l, theta_v, phi_e);
-    ft_lobe lb = ft_make_lobe(&d, arg);
-
-    /* (5): H = 2 sin β; low fibres at (2ka, 0), high ones at ((2k+1)a, H), a = 2 cos β */
-    H = clamp(H, 0.0f, FT_SQRT3);
-    ft_f beta = asin(0.5f * H);
-    ft_f a = sqrt(fmax(0.0f, 4.0f - H * H));
-    ft_f J = 0.0f, S = 0.0f;
-
-    /* low fibre (0, 0): exposed |φ| ≤ π/2 − β, hidden by high(±a) */
-    ft_f lox[2] = {-a, a}, loy[2] = {H, H};
-    ft_arc_terms(0.0f, 0.0f, -(FT_HALF_PI - beta), FT_HALF_PI - beta, lox, loy, 2, &d, &lb, &J, &S);
-
-    /* high fibre (a, H): exposed |φ| ≤ π/2 + β, hidden by low(0), low(2a), high(−a), high(3a) */
-    ft_f hix[4] = {0.0f, 2.0f * a, -a, 3.0f * a}, hiy[4] = {0.0f, 0.0f, H, H};
-    ft_arc_terms(a, H, -(FT_HALF_PI + beta), FT_HALF_PI + beta, hix, hiy, 4, &d, &lb, &J, &S);
-
-    /* normalised by the projected width P cos φ_E, P = 2a (3.2) */
-    ft_f den = 2.0f * a * cos(phi_e);
-    *i_d = d.rho_l * J / den;
-    *i_s = S / den;
-}
-
-/* The tile for the tabulation kernels (ft_tab.h), in scalars: its period and its arcs. */
-
-FT_INLINE float ft_tile_period(float H, float p0, float p1)
+/* (5): H = 2 sin β; low fibres at (2ka, 0), high ones at ((2k+1)a, H), a = 2 cos β; P = 2a */
+FT_INLINE ft_f ft_tile_period(ft_f H, float p0, float p1)
 {
     H = clamp(H, 0.0f, FT_SQRT3);
     return 2.0f * sqrt(fmax(0.0f, 4.0f - H * H));
 }
 
-/* arc j (0: low fibre, 1: high fibre): centre, exposed range and occluders, as ft_model */
-FT_INLINE int ft_tile_arc(int j, float H, float p0, float p1, float *cx, float *cy, float *lo,
-                       float *hi, float *ox, float *oy)
+/* arc j (0: the low fibre (0, 0), exposed |φ| ≤ π/2 − β, hidden by high(±a); 1: the high fibre
+ * (a, H), exposed |φ| ≤ π/2 + β, hidden by low(0), low(2a), high(−a), high(3a)): centre,
+ * exposed range and occluders */
+FT_INLINE int ft_tile_arc(int j, ft_f H, float p0, float p1, ft_f *cx, ft_f *cy, ft_f *lo,
+                          ft_f *hi, ft_f *ox, ft_f *oy)
 {
     H = clamp(H, 0.0f, FT_SQRT3);
-    float beta = asin(0.5f * H);
-    float a = sqrt(fmax(0.0f, 4.0f - H * H));
+    ft_f beta = asin(0.5f * H);
+    ft_f a = sqrt(fmax(0.0f, 4.0f - H * H));
     if (j == 0) {
         *cx = 0.0f;
         *cy = 0.0f;

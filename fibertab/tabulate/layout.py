@@ -2,7 +2,7 @@
 as ``-D`` defines (``FT_<prefix>_<SLOT>`` offsets and the total length): the run-time argument
 block every kernel reads (kernels/fibertab.h ``ft_args``), the (θ_L, θ_V) pair data and the
 triple header of the fast kernel (kernels/ft_tab.h). A kernel indexes them only through these
-names, so a slot moved here moves in the kernels too; tests/test_layout_kernel.py reads each
+names, so a slot moved here moves in the kernels too; tests/test_kernel_layout.py reads each
 back from a built kernel."""
 
 from __future__ import annotations
