@@ -85,7 +85,8 @@ typedef struct {
     int n_int;        /* n, when mode 0 */
     float b_min;      /* bases below count as 0 (mode 0) */
     float x_cut;      /* (1 − x)^n = 0 from x ≥ x_cut on (mode 2) */
-    __constant const float *log1p_c; /* FT_LOG1P_N coefficients of log2(1 − x)/x (mode 2) */
+    int log1p_n;      /* terms of log2(1 − x)/x (mode 2), at most FT_LOG1P_N */
+    __constant const float *log1p_c; /* its coefficients, lowest first */
     int q_n, q_nb;    /* Gauss–Legendre nodes per piece, piece boundaries */
     __constant const float *q_x, *q_w, *q_b; /* the nodes, weights and boundaries (in σ) */
     int shared;       /* ft_tab.h: 1 shared nodes per triple, 0 per-cell quadrature */
@@ -106,6 +107,7 @@ FT_INLINE ft_args ft_unpack(__constant const float *args)
     a.n_int = (int)args[FT_A_N_INT];
     a.b_min = args[FT_A_B_MIN];
     a.x_cut = args[FT_A_X_CUT];
+    a.log1p_n = (int)args[FT_A_LOG1P_N];
     a.log1p_c = args + FT_A_LOG1P_C;
     a.q_n = (int)args[FT_A_Q_N];
     a.q_nb = (int)args[FT_A_Q_NB];
@@ -160,11 +162,31 @@ FT_INLINE ft_f ft_exp2_neg(ft_f y)
     return y < -100.0f ? (ft_f)0.0f : r * ft_as_f(e); /* no denormals (see b_min) */
 }
 
+/* Q(x) of degree k − 1 (k a literal below): Horner's scheme over the argument block's terms */
+FT_INLINE ft_f ft_log1p_q(const ft_args *a, ft_f x, const int k)
+{
+    ft_f q = (ft_f)a->log1p_c[k - 1];
+#pragma unroll
+    for (int i = k - 2; i >= 0; --i)
+        q = ft_fma(q, x, a->log1p_c[i]);
+    return q;
+}
+
 FT_INLINE ft_f ft_pow_big(const ft_args *a, ft_f x)
 {
-    ft_f q = (ft_f)a->log1p_c[FT_LOG1P_N - 1];
-    for (int i = FT_LOG1P_N - 2; i >= 0; --i)
-        q = ft_fma(q, x, a->log1p_c[i]);
+    /* the fit's own number of terms (fewer for larger n), through a switch to each constant
+     * count as ft_pow_int does */
+    ft_f q;
+    switch (a->log1p_n) {
+    case 1: q = ft_log1p_q(a, x, 1); break;
+    case 2: q = ft_log1p_q(a, x, 2); break;
+    case 3: q = ft_log1p_q(a, x, 3); break;
+    case 4: q = ft_log1p_q(a, x, 4); break;
+    case 5: q = ft_log1p_q(a, x, 5); break;
+    case 6: q = ft_log1p_q(a, x, 6); break;
+    case 7: q = ft_log1p_q(a, x, 7); break;
+    default: q = ft_log1p_q(a, x, FT_LOG1P_N); break;
+    }
     return x >= a->x_cut ? (ft_f)0.0f : ft_exp2_neg(a->n * x * q);
 }
 

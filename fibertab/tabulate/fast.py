@@ -111,7 +111,7 @@ def power_mode(n: float) -> str:
 
 @functools.lru_cache(maxsize=256)
 def _log1p_fit(n: float) -> tuple[float, ...]:
-    """Q(x) = log2(1 − x)/x on [0, 24/n] to 2e-9 relative, padded to LOG1P_TERMS coefficients
+    """Q(x) = log2(1 − x)/x on [0, 24/n] to 2e-9 relative: at most LOG1P_TERMS coefficients
     (degree 7 suffices from n = 128 on, fewer for larger n)."""
     q = _fit(_log2_1mx_over_x, 0.0, 24.0 / n, 2e-9, max_degree=layout.LOG1P_TERMS - 1)
     return tuple(float(c) for c in q)
@@ -125,7 +125,8 @@ def power_args(n: float) -> dict[str, object]:
         # bases whose power is below 2^-100 count as 0 (no denormals in the squaring)
         out.update({"n_int": int(n), "b_min": 2.0 ** (-100.0 / n) if n > 0 else 0.0})
     elif mode == "big":
-        out.update({"x_cut": 24.0 / n, "log1p_c": _log1p_fit(float(n))})
+        q = _log1p_fit(float(n))
+        out.update({"x_cut": 24.0 / n, "log1p_n": len(q), "log1p_c": q})
     return out
 
 

@@ -71,7 +71,7 @@ LOG1P_TERMS = 8
 ARGS = Layout("A", "FT_A_LEN", (
     ("n", 1), ("p0", 1), ("p1", 1),          # the exponent and the model's parameters
     ("blinn", 1), ("spec_cos", 1), ("brdf", 1),
-    ("mode", 1), ("n_int", 1), ("b_min", 1), ("x_cut", 1), ("log1p_c", LOG1P_TERMS),  # the power
+    ("mode", 1), ("n_int", 1), ("b_min", 1), ("x_cut", 1), ("log1p_n", 1), ("log1p_c", LOG1P_TERMS),  # the power
     ("q_n", 1), ("q_nb", 1), ("q_x", RULE_NODES_CAP), ("q_w", RULE_NODES_CAP), ("q_b", RULE_BREAKS_CAP),
     ("shared", 1), ("w0", 1), ("k_max", 1),  # the fast kernel's shared nodes
 ))
