@@ -18,7 +18,7 @@ time (all threads of the process) is given beside the wall time of the kernel ru
    before, at a whole exponent never used and at a real one never used.
 3. A sweep over 16 exponents of 16⁴ × 5 tables on a 1-worker Dask cluster, split into build /
    tabulate / write (the manifest rows' timings) against its wall time: with an empty PoCL
-   cache and with a warm one.
+   cache and with a warm one (other exponents than the first run's), for both checkouts.
 """
 
 from __future__ import annotations
@@ -148,25 +148,29 @@ def first_exports(sides: dict[str, dict[str, str]], tmp: Path, rounds: int) -> N
     print()
 
 
-def sweep(tmp: Path) -> None:
+def sweep(tmp: Path, sides: dict[str, dict[str, str]]) -> None:
     print("A sweep over 16 exponents (4 ... 512, geometric) of 16^4 x 5 hast2006 tables, 1 Dask worker "
-          "(`fibertab sweep`'s engine), the manifest rows' timings summed:")
+          "(`fibertab sweep`'s engine), the manifest rows' timings summed (0.2.0's rows count its builds "
+          "in their tabulation):")
     print()
-    print("| PoCL cache | wall s | build s | tabulate s | write s | build / wall |")
-    print("|---|---|---|---|---|---|")
+    print("| code | PoCL cache | wall s | build s | tabulate s | write s | build / wall |")
+    print("|---|---|---|---|---|---|---|")
     for label, shift in (("empty", 0.0), ("warm (other exponents)", 0.5)):
-        if label == "empty":
-            cache = tmp / "sweep-cache"
-            shutil.rmtree(cache, ignore_errors=True)
-            cache.mkdir()
-        code = SWEEP.format(root=str(ROOT), shift=shift, out=str(tmp / f"sweep-{shift}"))
-        env = env_for(ROOT, tmp / "sweep-cache")
-        proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                              cwd=tempfile.gettempdir())
-        if proc.returncode != 0:
-            raise SystemExit(f"the sweep failed: {proc.stderr}")
-        wall, build, tab, write = map(float, proc.stdout.split()[-4:])
-        print(f"| {label} | {wall:.2f} | {build:.2f} | {tab:.2f} | {write:.2f} | {build / wall:.1%} |")
+        for name, side in sides.items():
+            cache = tmp / f"sweep-cache-{name}"
+            if label == "empty":
+                shutil.rmtree(cache, ignore_errors=True)
+                cache.mkdir()
+            code = SWEEP.format(shift=shift, out=str(tmp / f"sweep-{name}-{shift}"))
+            env = {**side, "POCL_CACHE_DIR": str(cache)}
+            proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                  cwd=tempfile.gettempdir())
+            if proc.returncode != 0:
+                raise SystemExit(f"the {name} sweep failed: {proc.stderr}")
+            wall, build, tab, write = map(float, proc.stdout.split()[-4:])
+            share = f"{build / wall:.1%}" if name != "0.2.0" else "(in tabulate)"
+            shown = f"{build:.2f}" if name != "0.2.0" else "-"
+            print(f"| {name} | {label} | {wall:.2f} | {shown} | {tab:.2f} | {write:.2f} | {share} |")
     print()
 
 
@@ -206,7 +210,7 @@ def main() -> None:
         print()
         first_exports(sides, tmp, max(2, args.rounds // 2))
         kernel_speed(sides, args.rounds)
-        sweep(tmp)
+        sweep(tmp, sides)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
