@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-import fibertab.tabulate.direct as direct  # the module itself: the benchmark swaps its program_defines
+import fibertab.tabulate.direct as direct  # the module itself: the benchmark swaps its model_defines
 from fibertab.tabulate import KERNELS, QuadratureRule, fast_plan, make_spec, storage_grid, tabulate
 from fibertab.tabulate._pages import output_array
 from fibertab.tabulate.fast import _tabulate_fast
@@ -180,12 +180,12 @@ def reference_rate(spec, sample: int, rng: np.random.Generator) -> float:
 
 def plain_inline_direct(spec, rt: Runtime) -> None:
     """The direct kernel built as in fibertab 0.1.0 (helpers not forced inline)."""
-    orig = direct.program_defines
-    direct.program_defines = lambda *a, **k: {**orig(*a, **k), "FT_PLAIN_INLINE": 1}
+    orig = direct.model_defines
+    direct.model_defines = lambda *a, **k: {**orig(*a, **k), "FT_PLAIN_INLINE": 1}
     try:
         direct._tabulate_direct(spec, rt, direct.DEFAULT_CHUNK, None, True)
     finally:
-        direct.program_defines = orig
+        direct.model_defines = orig
 
 
 def main() -> None:

@@ -66,6 +66,7 @@ def test_compile_run_is_not_the_table():
 def test_warm_up_compiles_every_kernel_once():
     rt = Runtime()
     n, seconds = warm_up(rt, ["banks1994"])
+    assert seconds > 0
     assert n == 1 + 3 * 2  # direct; three powers × two precisions
     assert warm_up(rt, ["banks1994"])[0] == 0  # all there already
     before = rt.build_seconds

@@ -32,7 +32,7 @@ def test_kernels_use_only_slots_the_host_defines():
         used |= set(re.findall(r"\b(FT_(?:A|P|H)_[A-Z0-9_]+)\b", path.read_text()))
     assert used and used <= set(defined), sorted(used - set(defined))
     # and every slot the host fills is read by some kernel
-    assert set(k for k in defined if k[3] in "APH" and k[4] == "_") <= used
+    assert {k for k in defined if k[3] in "APH" and k[4] == "_"} <= used
 
 
 def _probe_tile(runtime, model, hs, p0, p1):

@@ -22,9 +22,9 @@ Importing this package loads NumPy only: pyopencl loads when a runtime is first 
 
 from __future__ import annotations
 
-from fibertab.tabulate.build import PROGRAM_KINDS, QuadratureRule, kernel_args, program_defines
+from fibertab.tabulate.build import QuadratureRule, kernel_args, model_defines
 from fibertab.tabulate.direct import DEFAULT_CHUNK, evaluate_cl
-from fibertab.tabulate.engine import KERNELS, tabulate, warm_up, workspace_bytes
+from fibertab.tabulate.engine import KERNELS, PROGRAM_KINDS, program_defines, tabulate, warm_up, workspace_bytes
 from fibertab.tabulate.fast import SHARED_NODES, SQUARING_MAX, FastPlan, SharedNodes, fast_plan, power_mode
 from fibertab.tabulate.reference import tabulate_reference
 from fibertab.tabulate.spec import (DEFAULT_HEIGHTS, DEFAULT_PHI_E, DEFAULT_PHI_L, DEFAULT_RECIPROCAL_PHI,
@@ -34,7 +34,7 @@ from fibertab.tabulate.spec import (DEFAULT_HEIGHTS, DEFAULT_PHI_E, DEFAULT_PHI_
 
 __all__ = [
     "TableSpec", "Tabulated", "make_spec", "tabulate", "warm_up", "tabulate_reference", "evaluate_cl", "storage_grid",
-    "can_mirror", "quarter_spec", "workspace_bytes", "kernel_args", "program_defines", "PROGRAM_KINDS", "fast_plan",
+    "can_mirror", "quarter_spec", "workspace_bytes", "kernel_args", "model_defines", "program_defines", "PROGRAM_KINDS", "fast_plan",
     "FastPlan", "power_mode", "SharedNodes",
     "SHARED_NODES", "QuadratureRule", "QUANTITIES", "PRECISIONS", "SCHEMES", "KERNELS", "SQUARING_MAX",
     "DEFAULT_CHUNK", "DEFAULT_SAMPLING", "DEFAULT_THETA_L", "DEFAULT_PHI_L", "DEFAULT_THETA_V", "DEFAULT_PHI_E",

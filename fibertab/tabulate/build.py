@@ -1,8 +1,9 @@
 """What the tabulation kernels are built with and what they are called with.
 
-A program's ``-D`` build options (:func:`program_defines`) depend on the model, the kernel kind
-and the output precision only: the layouts of :mod:`fibertab.tabulate.layout`, the model's tile
-sizes and fixed polynomial constants. Every parameter value (the exponent, the lobe, n·L, the
+A program's ``-D`` build options (:func:`model_defines`, plus the fast kernel's
+:func:`fibertab.tabulate.fast.fast_program_defines`; :func:`fibertab.tabulate.engine.program_defines`
+names them by kind) depend on the model, the kernel kind and the output precision only: the
+layouts of :mod:`fibertab.tabulate.layout`, the model's tile sizes and fixed polynomial constants. Every parameter value (the exponent, the lobe, n·L, the
 quantity, the quadrature rule) goes into the argument block of :func:`kernel_args`, so that one
 build per (model, kernel kind, device) serves every exponent, and PoCL's cache keeps it across
 processes."""
@@ -18,12 +19,6 @@ from numpy.typing import NDArray
 from fibertab.errors import ParameterError
 from fibertab.models.base import Model, Params
 from fibertab.tabulate import layout
-from fibertab.tabulate.opencl import c_floats
-
-#: the programs of a model: "direct" (kernels/ft_entry.h, libm powers), "setup" (the fast
-#: kernel's per-(H, φ) and per-triple passes, one item per row) and "main" (its main pass)
-PROGRAM_KINDS = ("direct", "setup", "main")
-
 
 @dataclass(frozen=True)
 class QuadratureRule:
@@ -51,7 +46,7 @@ class QuadratureRule:
         return {"q_n": self.nodes, "q_nb": len(self.breaks), "q_x": x, "q_w": w, "q_b": self.breaks}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _gauss_legendre(nodes: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     return np.polynomial.legendre.leggauss(nodes)
 
@@ -68,23 +63,14 @@ def kernel_args(model: Model, params: Params, quantity: str, **extra: object) ->
     return layout.ARGS.pack(values)
 
 
-def program_defines(model: Model, kind: str = "direct", precision: str = "float") -> dict[str, object]:
-    """The ``-D`` build options of one of a model's programs (:data:`PROGRAM_KINDS`); none of
-    them depends on a parameter value."""
-    if kind not in PROGRAM_KINDS:
-        raise ParameterError(f"unknown program kind {kind!r}; choose one of: {', '.join(PROGRAM_KINDS)}")
-    return dict(_program_defines(model, kind, precision))
+def model_defines(model: Model) -> dict[str, object]:
+    """The ``-D`` build options every program of a model has (the direct program has these
+    alone): the argument block's layout and the tile's sizes."""
+    return dict(_model_defines(model))
 
 
-@functools.lru_cache(maxsize=None)
-def _program_defines(model: Model, kind: str, precision: str) -> dict[str, object]:
+@functools.cache
+def _model_defines(model: Model) -> dict[str, object]:
     n_arcs, n_floors = model.tile_segments
-    defines: dict[str, object] = {**layout.ARGS.defines(), "FT_N_ARCS": n_arcs,
-                                  "FT_N_FLOORS": n_floors, "FT_MAX_OCC": model.tile_occluders}
-    if kind != "direct":
-        from fibertab.tabulate.fast import fast_program_defines
-
-        defines.update(fast_program_defines(model, "float" if kind == "setup" else precision))
-        if kind == "setup":
-            defines["FT_SETUP_ONLY"] = 1
-    return defines
+    return {**layout.ARGS.defines(), "FT_N_ARCS": n_arcs, "FT_N_FLOORS": n_floors,
+            "FT_MAX_OCC": model.tile_occluders}

@@ -10,7 +10,7 @@ from fibertab.errors import KernelError, ParameterError
 from fibertab.models import get_model
 from fibertab.models.base import Params
 from fibertab.tabulate._pages import output_array
-from fibertab.tabulate.build import kernel_args, program_defines
+from fibertab.tabulate.build import kernel_args, model_defines
 from fibertab.tabulate.opencl import Runtime, get_runtime
 from fibertab.tabulate.spec import QUANTITIES, Progress, TableSpec, Tabulated, can_mirror, quarter_spec
 
@@ -27,7 +27,7 @@ def _launch_chunks(spec: TableSpec, rt: Runtime, chunk: int):
     import pyopencl as cl
 
     model = spec.model_obj
-    prg = rt.program(model.name, program_defines(model, "direct"))
+    prg = rt.program(model.name, model_defines(model))
     nh, ntl, ntv, npl, npe = spec.storage_shape
     total = spec.cells
     mf = cl.mem_flags
@@ -118,7 +118,7 @@ def evaluate_cl(
     rt = runtime if runtime is not None else get_runtime()
     if quantity not in QUANTITIES:
         raise ParameterError(f"unknown quantity {quantity!r}; choose one of: {', '.join(QUANTITIES)}")
-    prg = rt.program(m.name, program_defines(m, "direct"))
+    prg = rt.program(m.name, model_defines(m))
     arrays = np.broadcast_arrays(*(np.asarray(x, dtype=np.float32) for x in (theta_l, phi_l, theta_v, phi_e, H)))
     shape = arrays[0].shape
     count = int(np.prod(shape))

@@ -18,7 +18,8 @@ from fibertab.errors import ParameterError
 from fibertab.models import MODELS, Model, Params
 from fibertab.tabulate import layout
 from fibertab.tabulate.direct import DEFAULT_CHUNK, _tabulate_direct, evaluate_cl
-from fibertab.tabulate.fast import _MAX_TRIPLES, _tabulate_fast, fast_plan
+from fibertab.tabulate.build import model_defines
+from fibertab.tabulate.fast import _MAX_TRIPLES, _tabulate_fast, fast_plan, fast_program_defines
 from fibertab.tabulate.opencl import Runtime, get_runtime
 from fibertab.tabulate.spec import PRECISIONS, QUANTITIES, Progress, TableSpec, Tabulated, make_spec
 
@@ -50,6 +51,21 @@ def tabulate(
     if kernel == "fast":
         return _tabulate_fast(spec, rt, chunk, progress, mirror)
     return _tabulate_direct(spec, rt, DEFAULT_CHUNK if chunk is None else chunk, progress, mirror)
+
+
+#: the programs of a model: "direct" (kernels/ft_entry.h, libm powers), "setup" (the fast
+#: kernel's per-(H, φ) and per-triple passes) and "main" (its main pass)
+PROGRAM_KINDS = ("direct", "setup", "main")
+
+
+def program_defines(model: Model, kind: str = "direct", precision: str = "float") -> dict[str, object]:
+    """The ``-D`` build options of one of a model's programs (:data:`PROGRAM_KINDS`); none of
+    them depends on a parameter value."""
+    if kind not in PROGRAM_KINDS:
+        raise ParameterError(f"unknown program kind {kind!r}; choose one of: {', '.join(PROGRAM_KINDS)}")
+    if kind == "direct":
+        return model_defines(model)
+    return fast_program_defines(model, kind, precision)
 
 
 def _kernel_key(spec: TableSpec, kernel: str) -> tuple[str, ...]:

@@ -15,7 +15,7 @@ from fibertab.errors import KernelError
 from fibertab.models.base import Model, Params
 from fibertab.tabulate._pages import _can_populate_late, _populate, output_array
 from fibertab.tabulate import layout
-from fibertab.tabulate.build import kernel_args, program_defines
+from fibertab.tabulate.build import kernel_args, model_defines
 from fibertab.tabulate.opencl import Runtime, c_floats
 from fibertab.tabulate.spec import Progress, TableSpec, Tabulated
 
@@ -84,7 +84,7 @@ def _log2_1mx_over_x(x: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.where(x == 0.0, -1.0 / math.log(2.0), np.log1p(-safe) / (math.log(2.0) * safe))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _fixed_polynomials() -> dict[str, object]:
     """The power's polynomials that no exponent changes (kernels/fibertab.h ft_exp2_neg,
     ft_pow_real): 2^f on [−½, ½] and log2(1 + u)/u on [√½ − 1, √2 − 1]."""
@@ -130,17 +130,27 @@ def power_args(n: float) -> dict[str, object]:
     return out
 
 
-def fast_program_defines(model: Model, precision: str = "float", rule: SharedNodes = SHARED_NODES) -> dict[str, object]:
-    """The ``-D`` build options that the fast kernels (kernels/ft_tab.h) add to
-    :func:`fibertab.tabulate.build.program_defines`: the fixed power polynomials, the layouts of
-    the pair data and the triple header, the shared nodes' Gauss–Legendre rule and growth, the
+def fast_program_defines(model: Model, kind: str = "main", precision: str = "float") -> dict[str, object]:
+    """The ``-D`` build options of the fast kernels' programs (kernels/ft_tab.h): ``kind``
+    "setup" (the setup passes alone) or "main" (the main pass, whose output has ``precision``)."""
+    return dict(_fast_program_defines(model, kind, "float" if kind == "setup" else precision))
+
+
+@functools.cache
+def _fast_program_defines(model: Model, kind: str, precision: str, rule: SharedNodes = SHARED_NODES) -> dict[str, object]:
+    """:func:`fibertab.tabulate.build.model_defines` and the fixed power polynomials, the layouts
+    of the pair data and the triple header, the shared nodes' Gauss–Legendre rule and growth, the
     node slots' capacity (enough for every exponent up to 1e5) and the output's pixel type."""
     n_arcs, n_floors = model.tile_segments
     x, w = np.polynomial.legendre.leggauss(rule.nodes)
-    return {"FT_FAST": 1, **_fixed_polynomials(), **layout.PAIR.defines(), **layout.header(n_arcs).defines(),
-            "FT_Q_M": rule.nodes, "FT_Q_X": c_floats(x), "FT_Q_WT": c_floats(w),
-            "FT_Q_G": f"{rule.growth:.9e}f", "FT_K_CAP": max(1, rule.slots(MAX_EXPONENT, n_arcs, n_floors)),
-            "FT_OUT_HALF": int(precision == "half")}
+    defines = {**model_defines(model), "FT_FAST": 1, **_fixed_polynomials(), **layout.PAIR.defines(),
+               **layout.header(n_arcs).defines(),
+               "FT_Q_M": rule.nodes, "FT_Q_X": c_floats(x), "FT_Q_WT": c_floats(w),
+               "FT_Q_G": f"{rule.growth:.9e}f", "FT_K_CAP": max(1, rule.slots(MAX_EXPONENT, n_arcs, n_floors)),
+               "FT_OUT_HALF": int(precision == "half")}
+    if kind == "setup":
+        defines["FT_SETUP_ONLY"] = 1
+    return defines
 
 
 @dataclass(frozen=True)
@@ -261,10 +271,10 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
 
     model = spec.model_obj
     extra = extra_defines or {}
-    prg_setup = rt.program(model.name, {**program_defines(model, "setup"), **extra}, width=1)
-    prg = rt.program(model.name, {**program_defines(model, "main", spec.precision), **extra})
+    prg_setup = rt.program(model.name, {**fast_program_defines(model, "setup"), **extra}, width=1)
+    prg = rt.program(model.name, {**fast_program_defines(model, "main", spec.precision), **extra})
     plan = fast_plan(model, spec.params, spec.quantity)
-    n, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
+    _, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
     nh, ntl, ntv, npl, npe = spec.storage_shape
     sym = _symmetry(spec, mirror)
     # the θ_L ↔ θ_V swap of the shared-node sum, where both θ axes are the same
