@@ -74,12 +74,18 @@ def test_warm_up_compiles_every_kernel_once():
     assert rt.build_seconds == before
 
 
+@pytest.mark.slow  # compiles every model's kernels where PoCL's cache is empty (~30 s on 2 cores)
 def test_devices_warm_cli():
     from fibertab_cli.main import cli
 
     res = CliRunner().invoke(cli, ["devices", "--warm"])
     assert res.exit_code == 0, res.output
     assert "kernels of 3 models ready on" in res.output
+
+
+def test_devices_device_needs_warm():
+    from fibertab_cli.main import cli
+
     res = CliRunner().invoke(cli, ["devices", "--device", "cpu"])
     assert res.exit_code == 2 and "--device applies with --warm" in res.output
 
