@@ -93,7 +93,7 @@ def kernel_speed(sides: dict[str, dict[str, str]], rounds: int) -> None:
     for _ in range(rounds):
         for g, _label in grids:
             for name, p in procs.items():  # A B, A B, ...
-                p.stdin.write(f"{g} 2\n")
+                p.stdin.write(f"{g} 3\n")
                 p.stdin.flush()
                 wall, cpu = map(float, p.stdout.readline().split())
                 w0, c0 = best.get((g, name), (float("inf"), float("inf")))
@@ -101,7 +101,7 @@ def kernel_speed(sides: dict[str, dict[str, str]], rounds: int) -> None:
     for p in procs.values():
         p.stdin.close()
         p.wait()
-    print(f"Kernel speed: `tabulate()` best of {rounds} interleaved rounds (2 runs each); CPU = all threads")
+    print(f"Kernel speed: `tabulate()` best of {rounds} interleaved rounds (3 runs each); CPU = all threads")
     print()
     print("| table | 0.2.0 wall s | now wall s | now / 0.2.0 (wall) | 0.2.0 CPU s | now CPU s | now / 0.2.0 (CPU) |")
     print("|---|---|---|---|---|---|---|")
@@ -197,7 +197,7 @@ print(wall, sum(x.get("build_s", 0) for x in t), sum(x["tabulate_s"] for x in t)
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--baseline", default=BASELINE, help="the git ref of the 0.2.0 kernels")
-    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=8)
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="fibertab-bench-builds-"))
     try:
@@ -208,7 +208,7 @@ def main() -> None:
         print(f"{os.cpu_count()} logical CPUs (shared with other work: best of interleaved rounds); "
               f"0.2.0 = `git archive {args.baseline}`")
         print()
-        first_exports(sides, tmp, max(2, args.rounds // 2))
+        first_exports(sides, tmp, max(2, args.rounds // 3))
         kernel_speed(sides, args.rounds)
         sweep(tmp, sides)
     finally:

@@ -81,7 +81,7 @@ typedef struct {
     int spec_cos;     /* 1: the lobe times n·L (reciprocal specular) */
     int brdf;         /* 1: store f = I / (N·L) instead of the intensity I */
     int mode;         /* ft_powx: 0 squaring (switch), 1 log2/exp2, 2 log1p, 3 squaring (loop);
-                       * a constant of each kernel entry (ft_tab.h), so the others fold away */
+                       * a constant of the fast kernels' entries (ft_tab.h), so the others fold away */
     int n_int;        /* n, when mode 0 */
     float b_min;      /* bases below count as 0 (mode 0) */
     float x_cut;      /* (1 − x)^n = 0 from x ≥ x_cut on (mode 2) */

@@ -7,7 +7,7 @@
  *   ft_setup_triples  per (H, φ_L, φ_E):   visible ∩ lit intervals, the closed-form diffuse
  *                                          (§3.4), the normalisation (3.2) and the specular
  *                                          quadrature nodes, which do not depend on θ
- *   ft_tabulate_fast_* / ft_tabulate_cells_*   the main pass (below), per (θ_L, θ_V) pair:
+ *   ft_tabulate_fast_* / ft_tabulate_cells   the main pass (below), per (θ_L, θ_V) pair:
  *                     per node one FMA, a max and the power, and whole-vector stores of each
  *                     value and its mirror images
  *
@@ -27,7 +27,7 @@
  *
  * Where the lobe's support edge (x = 1) can fall inside an arc with a kink or jump of low
  * order (Phong, n < SharedNodes.MIN_EXPONENT on the host side) and where the peak moves with
- * θ (Blinn), fixed nodes do not converge fast enough: the ft_tabulate_cells_* kernels then
+ * θ (Blinn), fixed nodes do not converge fast enough: the ft_tabulate_cells kernel then
  * integrate per cell, like the direct kernel, over the triple's intervals (still without any
  * visibility work per cell).
  *
@@ -357,9 +357,9 @@ FT_INLINE void ft_put_cell(ft_f i_d, ft_f i_s, float rho_l, int brdf, ft_f inv_c
  * θ_L ↔ θ_V, a pair may also stand for its swap (θ_V, θ_L) where the θ axes are the same:
  * pair_off2 ≥ 0 (and pair_moff2) place it, with ρ_L = pair_rho2 for its own factors.
  *
- * `shared` (shared nodes or per-cell quadrature) and the power's `mode` are constants of each
- * entry point below (ft_tabulate_fast_*, ft_tabulate_cells_*), so that each compiles to the
- * loop it runs; everything else comes from the argument block. */
+ * `shared` (shared nodes or per-cell quadrature) and the power's `mode` (−1: the block's) are
+ * constants of each entry point below (ft_tabulate_fast_*, ft_tabulate_cells), so that each
+ * compiles to the loop it runs; everything else comes from the argument block. */
 FT_INLINE void ft_tabulate_main(__global const float *pair_f, __global const long *pair_off,
                                 __global const long *pair_moff, __global const float *pair_rho2,
                                 __global const long *pair_off2, __global const long *pair_moff2,
@@ -374,7 +374,8 @@ FT_INLINE void ft_tabulate_main(__global const float *pair_f, __global const lon
     if (pe0 >= n_pe)
         return;
     ft_args a = ft_unpack(args);
-    a.mode = mode;
+    if (mode >= 0) /* else the block's own (the per-cell kernel, where the power is a small part) */
+        a.mode = mode;
     a.shared = shared;
     const int brdf = a.brdf, spec_cos = a.spec_cos, k_max = a.k_max;
     const int lanes = min(FT_W, n_pe - pe0);
@@ -465,9 +466,10 @@ FT_INLINE void ft_tabulate_main(__global const float *pair_f, __global const lon
     }
 }
 
-/* The entry points: shared nodes or per-cell quadrature, times the power's three ways
- * (fibertab.h ft_powx; fibertab/tabulate/fast.py main_kernel_name picks one). PoCL compiles a
- * kernel on its first launch, so a table compiles only the one it uses. */
+/* The entry points: shared nodes with each of the power's three ways (fibertab.h ft_powx), and
+ * the per-cell quadrature, which takes the way from the argument block (fibertab/tabulate/fast.py
+ * fast_plan picks the kernel). PoCL compiles a kernel on its first launch, so a table compiles
+ * only the one it uses. */
 #define FT_MAIN_ENTRY(name, shared, mode)                                                        \
     __kernel void name(__global const float *pair_f, __global const long *pair_off,             \
                        __global const long *pair_moff, __global const float *pair_rho2,         \
@@ -487,9 +489,7 @@ FT_MAIN_ENTRY(ft_tabulate_fast_int, 1, 0)
 FT_MAIN_ENTRY(ft_tabulate_fast_real, 1, 1)
 FT_MAIN_ENTRY(ft_tabulate_fast_big, 1, 2)
 #if FT_N_ARCS
-FT_MAIN_ENTRY(ft_tabulate_cells_int, 0, 3)
-FT_MAIN_ENTRY(ft_tabulate_cells_real, 0, 1)
-FT_MAIN_ENTRY(ft_tabulate_cells_big, 0, 2)
+FT_MAIN_ENTRY(ft_tabulate_cells, 0, -1)
 #endif
 #endif /* FT_SETUP_ONLY */
 

@@ -36,7 +36,7 @@ def test_parameters_build_nothing_new():
                 tabulate(small("hast2006", params, quantity=quantity), rt, kernel=kernel)
     assert set(rt._programs) == programs
     kernels = {k[1] for k in rt.compiled}
-    assert kernels == {"direct", "ft_tabulate_fast_int", "ft_tabulate_cells_int", "ft_tabulate_fast_real",
+    assert kernels == {"direct", "ft_tabulate_fast_int", "ft_tabulate_cells", "ft_tabulate_fast_real",
                        "ft_tabulate_fast_big"}
     assert rt.build_seconds > 0
 

@@ -217,8 +217,8 @@ def test_shared_nodes_rule():
     model = MODELS["hast2006"]
     params = model.params_type
     assert fast_plan(model, params(exponent=20.0), "intensity").kernel == "ft_tabulate_fast_int"
-    assert fast_plan(model, params(exponent=1.0), "intensity").kernel == "ft_tabulate_cells_int"
-    assert fast_plan(model, params(exponent=20.0, lobe="blinn"), "intensity").kernel == "ft_tabulate_cells_int"
+    assert fast_plan(model, params(exponent=1.0), "intensity").kernel == "ft_tabulate_cells"
+    assert fast_plan(model, params(exponent=20.0, lobe="blinn"), "intensity").kernel == "ft_tabulate_cells"
     assert fast_plan(model, params(exponent=20.5), "intensity").kernel == "ft_tabulate_fast_real"
     assert fast_plan(model, params(exponent=200.0), "intensity").kernel == "ft_tabulate_fast_big"
     for n in (4.0, 20.0, 1e4, 1e5):

@@ -101,13 +101,11 @@ def _compile(spec: TableSpec, rt: Runtime, kernel: str) -> bool:
 
 def _variants(model: Model) -> Iterator[Params]:
     """Parameters that take each of a model's fast kernels (kernels/ft_tab.h FT_MAIN_ENTRY):
-    shared nodes and per-cell quadrature, each with the three ways of the power."""
-    names = model.params_type.names()
+    the shared nodes with each of the power's three ways, and the per-cell quadrature."""
     for n in (20.0, 20.5, 200.5):  # int, real, big
         yield model.params_type(exponent=n)
-        if model.tile_segments[0]:
-            yield model.params_type(exponent=n / 10.0 if n < 100 else n,
-                                    **({"lobe": "blinn"} if n > 100 and "lobe" in names else {}))
+    if model.tile_segments[0]:
+        yield model.params_type(exponent=2.0)
 
 
 def warm_up(runtime: Runtime | None = None, models: list[str] | None = None) -> tuple[int, float]:

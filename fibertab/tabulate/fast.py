@@ -170,10 +170,15 @@ def fast_plan(model: Model, params: Params, quantity: str, rule: SharedNodes = S
     n_arcs, n_floors = model.tile_segments
     shared = n_arcs > 0 and rule.applies(lobe, n)  # a profile to integrate
     k_max = rule.slots(n, n_arcs, n_floors) if shared else 1
-    kind = "fast" if shared or n_arcs == 0 else "cells"
-    args = kernel_args(model, params, quantity, **power_args(n), shared=int(shared),
+    power = power_args(n)
+    if shared or n_arcs == 0:
+        kernel = f"ft_tabulate_fast_{power_mode(n)}"
+    else:  # one per-cell kernel, the power's way from the block (whole n by its bit loop)
+        kernel = "ft_tabulate_cells"
+        power["mode"] = 3 if power["mode"] == 0 else power["mode"]
+    args = kernel_args(model, params, quantity, **power, shared=int(shared),
                        w0=rule.width(n) if shared else 0.0, k_max=k_max)
-    return FastPlan(shared, k_max, f"ft_tabulate_{kind}_{power_mode(n)}", args)
+    return FastPlan(shared, k_max, kernel, args)
 
 
 @dataclass(frozen=True)
