@@ -64,8 +64,12 @@ class Banks1994(Model):
         assert isinstance(params, Banks1994Params)
         return params.compensation, 0.0
 
-    def kernel_options(self, params: Params) -> dict[str, int]:
+    def kernel_flags(self, params: Params) -> dict[str, int]:
         return {}
+
+    def pair_diffuse(self, params: Params, rho_l: Array) -> Array:
+        assert isinstance(params, Banks1994Params)
+        return np.power(rho_l, params.compensation)  # (2.1)
 
     def kernel_args(self, params: Params) -> tuple[float, float, float]:
         assert isinstance(params, Banks1994Params)

@@ -85,15 +85,15 @@ def tabulate_reference(spec: FactoredSpec) -> FactoredTabulated:
 _MAX_TRIPLES = 1 << 12
 
 
-def factored_kernel_defines(spec: FactoredSpec) -> dict[str, object]:
-    """The build options of kernels/ft_factored.h: the fast kernels' (ft_tab.h, for the setup
-    passes and the power) plus FT_FACTORED and the r samples' count."""
-    from fibertab.tabulate.fast import fast_kernel_defines
+def factored_plan(spec: FactoredSpec) -> tuple[Any, str]:
+    """How kernels/ft_factored.h tabulates ``spec``: the fast kernel's plan (its argument block,
+    node slots, shared nodes or per-cell quadrature; fibertab.tabulate.fast.fast_plan) and the
+    entry point's name. The programs are the fast kernels' own: a factored table builds none."""
+    from fibertab.tabulate.fast import fast_plan, power_mode
 
-    defines = fast_kernel_defines(spec.model_obj, spec.params, "intensity", "float")
-    defines["FT_FACTORED"] = 1
-    defines["FT_N_R"] = spec.axis(R_AXIS).count
-    return defines
+    plan = fast_plan(spec.model_obj, spec.params, "intensity")
+    name = f"ft_factored_planes_{power_mode(spec.exponent)}" if plan.shared else "ft_factored_planes_cells"
+    return plan, name
 
 
 def workspace_bytes_factored(spec: FactoredSpec) -> int:
@@ -101,7 +101,7 @@ def workspace_bytes_factored(spec: FactoredSpec) -> int:
     and headers, the (H, φ) intervals and the device's copy of the output."""
     if spec.model_obj.tile_segments == (0, 0):
         return 0
-    k_max = int(factored_kernel_defines(spec)["FT_K_MAX"])
+    k_max = factored_plan(spec)[0].k_max
     nh, npl, _, npe = spec.storage_shape
     batch = min(nh * npl * npe, max(npe, (_MAX_TRIPLES // npe) * npe))
     return batch * (k_max * 8 + 14 * 4) + nh * npl * npe * 12 + nh * (npl + npe) * 16 + spec.cells * 4
@@ -132,16 +132,19 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
         if progress is not None:
             progress(values.size)
         return FactoredTabulated(spec, values, "closed form (no kernel)")
+    from fibertab.tabulate import layout
+    from fibertab.tabulate.fast import fast_program_defines
+
     rt = runtime if runtime is not None else get_runtime()
-    defines = factored_kernel_defines(spec)
-    prg_setup = rt.program(model.name, defines, width=1)
-    prg = rt.program(model.name, defines)
-    n, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
+    prg_setup = rt.program(model.name, fast_program_defines(model, "setup"), width=1)
+    prg = rt.program(model.name, fast_program_defines(model, "main", "float"))
+    plan, entry = factored_plan(spec)
+    _, p0, p1 = (np.float32(v) for v in model.kernel_args(spec.params))
     nh, npl, n_planes, npe = shape
     n_arcs, n_floors = model.tile_segments
     n_seg = n_arcs + n_floors
-    k_max = int(defines["FT_K_MAX"])
-    hdr_floats = 6 + 2 * n_arcs  # ft_tab.h FT_HDR
+    k_max = plan.k_max
+    hdr_floats = layout.header(n_arcs).size  # ft_tab.h FT_HDR
     sym = _mirrorable(spec, mirror)
     i_pl = np.arange(npl // 2, npl) if sym else np.arange(npl)
     # H = √3 is the same profile as H = 0 (MODEL.md §5.4): its slice is a copy, not computed
@@ -173,13 +176,15 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
         hs = spec.heights.astype(f32)
         b_phl, b_phe, b_hs = buf(ph_l), buf(ph_e), buf(hs)
         b_th, b_tpl, b_tpe = buf(H), buf(PL), buf(PE)
+        b_args = buf(plan.args)
         b_r = buf(r.astype(f32))
         b_rs = buf(np.sqrt(1.0 + spec.kappa * r).astype(f32))
         b_out = scratch(out.nbytes)
         phis = np.concatenate([ph_l, ph_e])
         b_seg = scratch(nh * phis.size * max(n_seg, 1) * 8)
-        cl.Kernel(prg_setup, "ft_setup_arcs")(rt.queue, (nh * phis.size,), None, buf(phis), np.int32(phis.size),
-                                        b_hs, np.int32(nh), p0, p1, b_seg)
+        cpu = rt.info.kind == "cpu"  # one work item per work-group on CPUs, as fast.py launches ft_tab.h's
+        cl.Kernel(prg_setup, "ft_setup_arcs")(rt.queue, (nh * phis.size,), (1,) if cpu else None, buf(phis),
+                                              np.int32(phis.size), b_hs, np.int32(nh), p0, p1, b_seg)
         rows = int(max(1, min(_MAX_TRIPLES // npe, n_tri // npe)))
         batch = rows * npe
         b_hdr = scratch(batch * hdr_floats * 4)
@@ -191,17 +196,16 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
         cl.enqueue_fill_buffer(rt.queue, b_w, np.float32(0.0), 0, batch * k_max * 4 + pad)
         cl.enqueue_fill_buffer(rt.queue, b_nn, np.int32(0), 0, batch * 4)
         setup = cl.Kernel(prg_setup, "ft_setup_triples")
-        planes = cl.Kernel(prg, "ft_factored_planes")
-        # one work item per work-group on CPUs, as fast.py launches ft_tab.h's kernels
-        cpu = rt.info.kind == "cpu"
+        planes = cl.Kernel(prg, entry)
         n_blocks = -(-npe // rt.vector_width)
         for t0 in range(0, n_tri, batch):
             count = min(batch, n_tri - t0)
             setup(rt.queue, (count // npe,), (1,) if cpu else None, b_th, b_tpl, b_tpe, np.int32(t0),
                   np.int32(count // npe), b_phl, b_phe, b_hs, np.int32(npl), np.int32(npe), b_seg, p0, p1,
-                  b_hdr, b_s2, b_w, b_nn)
+                  b_args, b_hdr, b_s2, b_w, b_nn)
             planes(rt.queue, (n_blocks, count // npe), (1, 1) if cpu else None, b_th, b_tpl, np.int32(t0),
-                   b_r, b_rs, np.int32(npl), np.int32(npe), np.int32(sym), b_hdr, b_s2, b_w, b_nn, b_out)
+                   b_r, b_rs, np.int32(r.size), np.int32(npl), np.int32(npe), np.int32(sym), b_hdr, b_s2, b_w,
+                   b_nn, b_args, b_out)
             if progress is not None:
                 rt.queue.finish()
                 progress(count * n_planes * (2 if sym else 1))
