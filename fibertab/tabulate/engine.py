@@ -106,6 +106,21 @@ def _compile(spec: TableSpec, rt: Runtime, kernel: str) -> bool:
     return True
 
 
+def _compile_factored(name: str, params: Params, rt: Runtime) -> bool:
+    """:func:`_compile` for a factored table's kernel (its program is the fast kernels')."""
+    from fibertab.tabulate.factored import factored_plan, make_factored_spec, tabulate_factored
+
+    spec = make_factored_spec(name, params, phi_l=2, phi_e=2, heights=2, r_samples=2)
+    key = ("factored", name, factored_plan(spec)[1])
+    if key in rt.compiled:
+        return False
+    before, t0 = rt.build_seconds, time.perf_counter()
+    tabulate_factored(spec, rt)
+    rt.build_seconds = before + time.perf_counter() - t0
+    rt.compiled.add(key)
+    return True
+
+
 def _variants(model: Model) -> Iterator[Params]:
     """Parameters that take each of a model's fast kernels (kernels/ft_tab.h FT_MAIN_ENTRY):
     the shared nodes with each of the power's three ways, and the per-cell quadrature."""
@@ -127,6 +142,8 @@ def warm_up(runtime: Runtime | None = None, models: list[str] | None = None) -> 
         for params in _variants(m):
             for precision in PRECISIONS:
                 done += _compile(make_spec(name, params, precision=precision), rt, "fast")
+            if m.tile_segments[0]:  # the factored tables' entries (kernels/ft_factored.h), in the same program
+                done += _compile_factored(name, params, rt)
         evaluate_cl(name, 0.1, 0.2, 0.3, 0.4, 0.5, runtime=rt)  # ft_evaluate
     return done, time.perf_counter() - t0
 
