@@ -46,6 +46,13 @@ def tabulate(
     """
     if kernel not in KERNELS:
         raise ParameterError(f"unknown kernel {kernel!r}; choose one of: {', '.join(KERNELS)}")
+    if getattr(spec, "kind", "dense") == "factored":  # docs/FORMAT.md §13: kernels/ft_factored.h
+        from fibertab.tabulate.factored import tabulate_factored
+
+        if kernel != "fast":
+            raise ParameterError("a factored table is tabulated by its own kernel (after the fast kernel's setup); "
+                                 "drop kernel='direct'")
+        return tabulate_factored(spec, runtime, progress=progress, mirror=mirror)  # type: ignore[arg-type,return-value]
     rt = runtime if runtime is not None else get_runtime()
     _compile(spec, rt, kernel)
     if kernel == "fast":
@@ -99,6 +106,21 @@ def _compile(spec: TableSpec, rt: Runtime, kernel: str) -> bool:
     return True
 
 
+def _compile_factored(name: str, params: Params, rt: Runtime) -> bool:
+    """:func:`_compile` for a factored table's kernel (its program is the fast kernels')."""
+    from fibertab.tabulate.factored import factored_plan, make_factored_spec, tabulate_factored
+
+    spec = make_factored_spec(name, params, phi_l=2, phi_e=2, heights=2, r_samples=2)
+    key = ("factored", name, factored_plan(spec)[1])
+    if key in rt.compiled:
+        return False
+    before, t0 = rt.build_seconds, time.perf_counter()
+    tabulate_factored(spec, rt)
+    rt.build_seconds = before + time.perf_counter() - t0
+    rt.compiled.add(key)
+    return True
+
+
 def _variants(model: Model) -> Iterator[Params]:
     """Parameters that take each of a model's fast kernels (kernels/ft_tab.h FT_MAIN_ENTRY):
     the shared nodes with each of the power's three ways, and the per-cell quadrature."""
@@ -120,6 +142,8 @@ def warm_up(runtime: Runtime | None = None, models: list[str] | None = None) -> 
         for params in _variants(m):
             for precision in PRECISIONS:
                 done += _compile(make_spec(name, params, precision=precision), rt, "fast")
+            if m.tile_segments[0]:  # the factored tables' entries (kernels/ft_factored.h), in the same program
+                done += _compile_factored(name, params, rt)
         evaluate_cl(name, 0.1, 0.2, 0.3, 0.4, 0.5, runtime=rt)  # ft_evaluate
     return done, time.perf_counter() - t0
 
@@ -128,6 +152,10 @@ def workspace_bytes(spec: TableSpec, kernel: str = "fast", chunk: int | None = N
     """Memory a tabulation needs beyond its output arrays (an upper bound): the direct kernel's
     two float32 staging chunks per channel, or the fast kernel's nodes and headers of one batch
     of triples plus its per-(H, φ) intervals and pair data."""
+    if getattr(spec, "kind", "dense") == "factored":
+        from fibertab.tabulate.factored import workspace_bytes_factored
+
+        return workspace_bytes_factored(spec)  # type: ignore[arg-type]
     if kernel == "direct":
         c = max(1, min(int(DEFAULT_CHUNK if chunk is None else chunk), spec.cells))
         return 2 * 2 * len(spec.channels) * 4 * c

@@ -185,6 +185,8 @@ class Job:
         """The pixels' size (uncompressed)."""
         if self.spec is None:
             return 0
+        if getattr(self.spec, "kind", "dense") == "factored":
+            return int(self.spec.nbytes)
         return self.cells * len(self.spec.channels) * np.dtype(self.spec.dtype).itemsize
 
 
@@ -203,6 +205,8 @@ def table_name(spec: Any, settings: Mapping[str, Any]) -> str:
     parts.append("x".join(str(a.count * (2 if a.folded else 1)) for a in spec.axes))
     if spec.fixed_height is not None:
         parts.append(f"H={_fmt(float(spec.fixed_height))}")
+    if getattr(spec, "kind", "dense") == "factored":
+        return _safe("_".join(parts + [spec.quantity, spec.precision, "factored"])) + ".exr"
     parts += [spec.quantity, spec.precision, str(settings["sampling"])]
     if spec.folded:
         parts.append("fold")
@@ -232,7 +236,8 @@ def plan_jobs(rows: Sequence[Mapping[str, Any]]) -> list[Job]:
 def slab_ranges(spec: Any, slab_cells: int | None) -> list[tuple[int, int]]:
     """[(h0, h1), ...]: the H slices of each slab of a table, or one range for the whole table."""
     nh = spec.storage_shape[0]
-    if slab_cells is None or spec.cells <= slab_cells or not spec.has_height_axis or nh < 2:
+    factored = getattr(spec, "kind", "dense") == "factored"  # small: never split
+    if factored or slab_cells is None or spec.cells <= slab_cells or not spec.has_height_axis or nh < 2:
         return [(0, nh)]
     per_h = spec.cells // nh
     step = max(1, int(slab_cells) // per_h)
