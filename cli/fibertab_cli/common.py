@@ -6,12 +6,14 @@ Nothing here imports more than click and the standard library, so ``fibertab --h
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import click
 
@@ -19,6 +21,25 @@ from fibertab.errors import FibertabError, ParameterError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 GiB = float(1 << 30)
+
+
+class Terminated(BaseException):
+    """SIGTERM during a command's work: unwinds like Ctrl-C, so that partial files are removed."""
+
+
+@contextlib.contextmanager
+def sigterm_unwinds() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`Terminated` (the handler before it is restored after)."""
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def on_term(signum: int, frame: Any) -> None:
+        raise Terminated()
+
+    signal.signal(signal.SIGTERM, on_term)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def fail(exc: FibertabError) -> click.ClickException:

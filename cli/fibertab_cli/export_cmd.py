@@ -3,7 +3,6 @@ work and no partial file under the output name if interrupted."""
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from pathlib import Path
@@ -15,14 +14,10 @@ import fibertab
 from fibertab.errors import FibertabError, ParameterError
 from fibertab.tabulate.settings import shape_label
 
-from fibertab_cli.common import CONTEXT, any_suffix_option, check_output, check_size, gib
+from fibertab_cli.common import CONTEXT, Terminated, any_suffix_option, check_output, check_size, gib, sigterm_unwinds
 from fibertab_cli.common import fail as _fail
 from fibertab_cli.common import parse_param as _parse_param
 
-
-
-class _Terminated(BaseException):
-    """SIGTERM during an export: unwinds like Ctrl-C so that partial files are removed."""
 
 
 @click.command("export", context_settings=CONTEXT)
@@ -141,26 +136,19 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
         raise _fail(exc) from None
 
     shape = shape_label(spec)
-    previous = signal.getsignal(signal.SIGTERM)
-
-    def on_term(signum: int, frame: Any) -> None:
-        raise _Terminated()
-
-    signal.signal(signal.SIGTERM, on_term)
     try:
-        with _progress(spec.cells, f"{m.name} {shape} on {runtime.info.name}", quiet) as step:
-            tab = tb.tabulate(spec, runtime, chunk=chunk, progress=step, kernel=kernel)
-        path = exrio.write_any(output, tab, overwrite=force, compression=compression)
+        with sigterm_unwinds():
+            with _progress(spec.cells, f"{m.name} {shape} on {runtime.info.name}", quiet) as step:
+                tab = tb.tabulate(spec, runtime, chunk=chunk, progress=step, kernel=kernel)
+            path = exrio.write_any(output, tab, overwrite=force, compression=compression)
     except FibertabError as exc:
         raise _fail(exc) from None
     except KeyboardInterrupt:
         click.echo(f"Error: interrupted; nothing was written to {output}", err=True)
         sys.exit(130)
-    except _Terminated:
+    except Terminated:
         click.echo(f"Error: terminated; nothing was written to {output}", err=True)
         sys.exit(143)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     click.echo(str(path))
 
 

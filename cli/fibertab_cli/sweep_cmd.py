@@ -12,16 +12,12 @@ from typing import Any
 import click
 
 from fibertab.errors import FibertabError, PlanError
-from fibertab_cli.common import CONTEXT
+from fibertab_cli.common import CONTEXT, Terminated, sigterm_unwinds
 from fibertab_cli.common import fail as _fail
 from fibertab_cli.common import plural
 
 #: the exit status counts failed tables up to this
 MAX_FAILED_STATUS = 100
-
-
-class _Terminated(BaseException):
-    """SIGTERM during a sweep: unwinds like Ctrl-C."""
 
 
 def _size(n: float) -> str:
@@ -199,43 +195,37 @@ def command(plan: Path | None, output: Path, params: tuple[str, ...], scheduler:
                    f"{len(statuses) - len(todo) - n_bad} already done, {n_bad} invalid")
         return
 
-    previous = signal.getsignal(signal.SIGTERM)
-
-    def on_term(signum: int, frame: Any) -> None:
-        raise _Terminated()
-
     engine = None
     t0 = time.perf_counter()
-    signal.signal(signal.SIGTERM, on_term)
-    try:
+    with sigterm_unwinds():
         try:
-            engine = sw.start_engine(scheduler, workers, n_tasks=max(1, len(todo)), wait_s=connect_timeout)
+            try:
+                engine = sw.start_engine(scheduler, workers, n_tasks=max(1, len(todo)), wait_s=connect_timeout)
+            except FibertabError as exc:
+                raise _fail(exc) from None
+            where = scheduler or f"a local cluster of {engine.n_workers} worker{'s' if engine.n_workers != 1 else ''}"
+            if not quiet:
+                click.echo(f"sweep: {plural(len(jobs), 'table')}, {len(todo)} to compute, on {where}", err=True)
+                if engine.dashboard:
+                    click.echo(f"Dask dashboard: {engine.dashboard}", err=True)
+            with _Progress(sum(s.job.cells for s in todo), len(todo) + sum(s.state == "invalid" for s in statuses),
+                           quiet) as progress:
+                result = sw.run_sweep(jobs, output, engine, device=device, chunk=chunk, writer=writer,
+                                      slab_cells=slab_cells, retries=retries, on_row=progress.row,
+                                      on_cells=progress.step)
         except FibertabError as exc:
             raise _fail(exc) from None
-        where = scheduler or f"a local cluster of {engine.n_workers} worker{'s' if engine.n_workers != 1 else ''}"
-        if not quiet:
-            click.echo(f"sweep: {plural(len(jobs), 'table')}, {len(todo)} to compute, on {where}", err=True)
-            if engine.dashboard:
-                click.echo(f"Dask dashboard: {engine.dashboard}", err=True)
-        with _Progress(sum(s.job.cells for s in todo), len(todo) + sum(s.state == "invalid" for s in statuses),
-                       quiet) as progress:
-            result = sw.run_sweep(jobs, output, engine, device=device, chunk=chunk, writer=writer,
-                                  slab_cells=slab_cells, retries=retries, on_row=progress.row,
-                                  on_cells=progress.step)
-    except FibertabError as exc:
-        raise _fail(exc) from None
-    except KeyboardInterrupt:
-        engine = _stop(sw, engine, output)
-        click.echo(f"Error: interrupted; {_what_is_kept(sw, output)}", err=True)
-        sys.exit(130)
-    except _Terminated:
-        engine = _stop(sw, engine, output)
-        click.echo(f"Error: terminated; {_what_is_kept(sw, output)}", err=True)
-        sys.exit(143)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        if engine is not None:
-            engine.close()
+        except KeyboardInterrupt:
+            engine = _stop(sw, engine, output)
+            click.echo(f"Error: interrupted; {_what_is_kept(sw, output)}", err=True)
+            sys.exit(130)
+        except Terminated:
+            engine = _stop(sw, engine, output)
+            click.echo(f"Error: terminated; {_what_is_kept(sw, output)}", err=True)
+            sys.exit(143)
+        finally:
+            if engine is not None:
+                engine.close()
     _summary(result, time.perf_counter() - t0)
     if result.failed:
         click.echo(f"Error: {result.failed} of {plural(len(result.rows), 'table')} failed (see {output / sw.MANIFEST})",
