@@ -42,6 +42,14 @@ in a child process; its peak resident memory against the size of the output.""")
     ("Lookups in a loaded table",
      ["bench_lookup.py"],
      "Vectorised multilinear lookups of `Table.eval` per second."),
+    ("Shading in GLSL: dense and factored tables against Blinn–Phong",
+     ["bench_lookup.py", "--shade"],
+     """A full-screen 960 × 540 pass of `ft_shade_world` (a normal, a fibre tangent and a height per
+pixel, one light) from the dense default and the factored default, against a plain Blinn–Phong
+pass of the same geometry, in one GL context (Mesa's llvmpipe through EGL: software GL on the
+shared CPU, so only the ratios within the run count); the factored table through the include as
+it ships (the kind a uniform) and compiled for its kind (`expand_includes(src, "factored")`);
+the textures' GPU memory; then the factored lookups against the Python loader."""),
     ("Importance sampling",
      ["bench_sampling.py", "--mitsuba"],
      """Pixel variance of a specular-only fibre sphere at equal samples per pixel, with the tables'

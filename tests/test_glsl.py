@@ -252,3 +252,132 @@ def test_half_float_upload_and_half_tables(ctx, table, runtime, tmp_path):
     want, inside = _sphere_reference(ht, LIGHT, 0.9)
     assert np.abs(got[inside] - want[inside]).max() <= 1e-3 * ht.peaks.max()
     gpu.release()
+
+
+# --- factored tables (docs/FORMAT.md §13) ----------------------------------------------------
+
+@pytest.fixture(scope="module")
+def factored_tables():
+    from fibertab.tabulate.factored import make_factored_spec, tabulate_reference
+
+    def make(**kw):
+        return from_tabulated(tabulate_reference(make_factored_spec("hast2006", phi_l=9, phi_e=11, r_samples=7, **kw)))
+
+    return {"5-D": make(heights=4), "4-D": make(height=0.4), "5-D brdf": make(heights=3, quantity="brdf"),
+            "spec_cos": make(heights=3, params={"spec_cos": True})}
+
+
+def _factored_tolerance(ctx, table):
+    """1e-3 of the peak (float32 angles and arithmetic, as for dense tables), plus what 8-bit filter
+    weights may add (gl.filter_error_bound) unless the GL is llvmpipe, which filters in float32."""
+    tol = 1e-3 * table.peaks
+    if "llvmpipe" not in ctx.info["GL_RENDERER"]:
+        tol = tol + gl.filter_error_bound(table)
+    return tol
+
+
+@pytest.mark.parametrize("name", ["5-D", "4-D", "5-D brdf", "spec_cos"])
+@pytest.mark.parametrize("kind", [None, "factored"])
+def test_factored_random_angles_match_the_python_loader(ctx, factored_tables, rng, name, kind):
+    """ft_lookup_angles of a factored table (hardware trilinear filtering, closed-form index maps)
+    against FactoredTable.eval_angles at random angles, the horizon and the poles included, through
+    the include as it ships (the kind a uniform) and compiled for the factored kind alone."""
+    table = factored_tables[name]
+    w, h = 64, 40
+    q = rng.uniform(-HP, HP, (h, w, 4))
+    q[:3] = rng.choice([-HP, HP], (3, w, 4))
+    H = rng.uniform(-0.2, 1.9, (h, w))
+    qa = ctx.texture((w, h), 4, q.astype("f4").tobytes(), dtype="f4")
+    qh = ctx.texture((w, h), 1, H.astype("f4").tobytes(), dtype="f4")
+    gpu = gl.upload(ctx, table)
+    assert isinstance(gpu, gl.GLFactoredTable) and gpu.nbytes == table.values.nbytes
+    shader = gl.expand_includes(ANGLES, kind)
+    got = _render(ctx, shader, gpu, (w, h), textures=[("queries_a", qa), ("queries_h", qh)], expand=False)
+    qf = q.astype(np.float32).astype(np.float64)
+    want = table.eval_angles(*np.moveaxis(qf, -1, 0), H.astype(np.float32) if table.has_height else None)
+    if table.quantity == "brdf":  # compare intensities: a brdf value is one over N·L' (up to 1/0.001) larger
+        nl = np.cos(np.clip(qf[..., 0], -HP + 1e-3, HP - 1e-3)) * np.cos(np.clip(qf[..., 1], *table.axes[0].samples[[0, -1]]))
+        got, want = got * nl[..., None], want * nl[..., None]
+    err = np.abs(got - want).reshape(-1, 2).max(axis=0)
+    assert (err <= _factored_tolerance(ctx, table)).all(), f"max error {err} against peaks {table.peaks}"
+    assert (want[..., 1] > 0.1 * table.peaks[1]).sum() > 20  # the lobe is in the sample
+    for o in (qa, qh):
+        o.release()
+    gpu.release()
+
+
+def test_factored_sphere_render_matches_the_python_loader(ctx, factored_tables):
+    """ft_lookup_world (the vector path, θ from its sine and cosine) with a topology map."""
+    table = factored_tables["5-D"]
+    gpu = gl.upload(ctx, table)
+    got = _render(ctx, SPHERE, gpu, (SIZE, SIZE), {"size": (SIZE, SIZE), "light": tuple(LIGHT), "H_math": 0.9})
+    gpu.release()
+    want, inside = _sphere_reference(table, LIGHT, 0.9)
+    assert (got[~inside] == -1.0).all()
+    err = np.abs(got[inside] - want[inside]).max(axis=0)
+    assert (err <= _factored_tolerance(ctx, table)).all(), f"max error {err} against peaks {table.peaks}"
+    assert (want[inside][:, 1] > 0.1 * table.peaks[1]).sum() > 20 and (got[inside][:, 0] == 0).sum() > 50
+
+
+def test_one_program_shades_with_either_kind(ctx, factored_tables, table):
+    """A program compiled once (the include as it ships) renders a dense and a factored table, each
+    as its own program compiled for its kind alone renders it: bind() sets ft_kind and keeps the
+    samplers of different types on different units."""
+    uniforms = {"size": (SIZE, SIZE), "light": tuple(LIGHT), "H_math": 0.7}
+    prog = ctx.program(vertex_shader=VERTEX, fragment_shader=gl.expand_includes(SPHERE))
+    assert "ft_D" in prog and "ft_data" in prog
+    prog.release()
+    for t in (table, factored_tables["5-D"], table):
+        gpu = gl.upload(ctx, t)
+        both = _render(ctx, SPHERE, gpu, (SIZE, SIZE), uniforms)
+        alone = _render(ctx, gl.expand_includes(SPHERE, t), gpu, (SIZE, SIZE), uniforms, expand=False)
+        np.testing.assert_allclose(both, alone, rtol=0, atol=1e-6)
+        want, inside = _sphere_reference(t, LIGHT, 0.7)
+        assert np.abs(both[inside] - want[inside]).max() <= 1e-3 * t.peaks.max() + gl.filter_error_bound(t).max() \
+            if t.kind == "factored" else 1e-3 * t.peaks.max()
+        gpu.release()
+
+
+def test_kind_defines_and_refusals(ctx, factored_tables):
+    assert gl.glsl_source("factored").startswith("#define FT_FACTORED 1\n")
+    assert gl.glsl_source(factored_tables["4-D"]).startswith("#define FT_FACTORED 1\n")
+    assert gl.glsl_source("dense").startswith("#define FT_FACTORED 0\n")
+    assert not gl.glsl_source().startswith("#define")
+    with pytest.raises(ValueError, match="unknown table kind"):
+        gl.glsl_source("sparse")
+    with pytest.raises(ValueError, match="two 3-D textures"):
+        gl.upload(ctx, factored_tables["4-D"], width=64)
+    from fibertab.tabulate.factored import make_factored_spec, tabulate_reference
+
+    wide = tabulate_reference(make_factored_spec("hast2006", {"exponent": 3.0}, phi_l=6, phi_e=6, heights=2,
+                                                 r_samples=4))
+    conserving = from_tabulated(wide).energy_conserving()
+    assert conserving.energy is not None  # n = 3: the specular albedo exceeds 1 somewhere
+    with pytest.raises(ValueError, match="energy-conserving"):
+        gl.upload(ctx, conserving)
+
+
+def test_filter_error_bound_is_what_8_bit_weights_can_move():
+    """filter_error_bound: 2^-8 of the largest neighbour step, summed over the filtered axes."""
+    from fibertab.loaders.factored import FactoredTable
+
+    class Fake:  # D = x along φ_E alone, Ĝ = 3 x along r alone
+        pass
+
+    t = Fake()
+    v = np.zeros((2, 3, 5))
+    v[..., 0] = np.arange(3)[None, :]
+    v[..., 1:] = 3.0 * np.arange(4)[None, None, :]
+    t.values = v
+    np.testing.assert_allclose(gl.filter_error_bound(t), [1.0 / 256, 3.0 / 256])
+    assert FactoredTable  # the real class holds ``values`` of this shape
+
+
+def test_factored_default_fits_8_mb_of_gpu_memory(ctx, runtime):
+    """The factored default (hast2006, n = 20) uploads as two 3-D textures of ≤ 8 MB together."""
+    spec = make_spec(factored=True)
+    table = from_tabulated(tabulate(spec, runtime))
+    gpu = gl.upload(ctx, table)
+    assert gpu.nbytes <= 8e6 and gpu.nbytes == table.values.nbytes
+    assert (gpu.D.depth, gpu.G.depth) == (table.axis("H").count, table.axis("H").count * table.r_axis.count)
+    gpu.release()

@@ -19,6 +19,23 @@ its own shape, so the cells, flattened in canonical order, fill the rows of an R
 texture: ``width`` texels a row (8192 unless the limit is smaller), as many rows per layer as
 the limit allows, then the next layer. The default table (35.6 M cells) is one 8192 × 4347
 layer, 285 MB. The sample positions go to a small R32F texture, one row per axis.
+
+Factored tables (docs/FORMAT.md §13) upload as two 3-D textures with hardware (trilinear)
+filtering: ``ft_D`` (φ_E, φ_L, H) holding D, and ``ft_G`` (φ_E, φ_L, H·n_r + j) holding Ĝ
+(one slab of n_r planes per height; the two heights around H are two fetches and a mix). Each
+axis maps to its texel coordinate in closed form (its sampling's warp, three uniforms), so a
+lookup is 3 filtered fetches and no search; the factored default (64 × 64 × 32 heights, 14 r
+samples) is 7.9 MB. Filtering runs at the GPU's sub-texel weight precision: many GPUs quantise
+the weights to 8 bits, so a lookup may differ from the Python loader by up to 1/256 of the step
+between neighbouring texels along each filtered axis (:func:`filter_error_bound`); Mesa's
+llvmpipe filters float textures in float32.
+
+The include serves both kinds. By default the uniform ``ft_kind``, which :meth:`GLTable.bind`
+sets, picks the path at run time, so a program compiled once shades with either kind; then the
+samplers of the other kind are pointed at the context's last two texture units (which nothing
+else should use), since GL forbids samplers of different types on one unit. A program compiled
+from ``glsl_source(kind)`` or ``expand_includes(source, kind)`` has the kind as a constant
+(``#define FT_FACTORED 1`` or ``0``) and only that path.
 """
 
 from __future__ import annotations
@@ -31,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from fibertab.errors import FibertabError, ParameterError
 
@@ -54,31 +72,67 @@ def glsl_path() -> Path:
     return Path(str(resources.files("fibertab.loaders") / "glsl" / INCLUDE))
 
 
-def glsl_source() -> str:
-    """The text of ``fibertab.glsl``: paste it after your shader's ``#version`` line."""
-    return (resources.files("fibertab.loaders") / "glsl" / INCLUDE).read_text(encoding="utf-8")
+KINDS = ("dense", "factored")
 
 
-def expand_includes(source: str) -> str:
-    """``source`` with a line ``#include "fibertab.glsl"`` replaced by the include's text.
+def _kind_define(kind: Any) -> str:
+    if kind is None:
+        return ""
+    name = getattr(kind, "kind", kind)  # a table, or its kind's name
+    if name not in KINDS:
+        raise ParameterError(f"unknown table kind {name!r}; choose one of: {', '.join(KINDS)}")
+    return f"#define FT_FACTORED {int(name == 'factored')}\n"
+
+
+def glsl_source(kind: Any = None) -> str:
+    """The text of ``fibertab.glsl``: paste it after your shader's ``#version`` line.
+
+    ``kind`` (``"dense"``, ``"factored"`` or a table) compiles only that kind's path (a
+    ``#define FT_FACTORED`` line first); None (the default) keeps both, chosen at run time."""
+    return _kind_define(kind) + (resources.files("fibertab.loaders") / "glsl" / INCLUDE).read_text(encoding="utf-8")
+
+
+def expand_includes(source: str, kind: Any = None) -> str:
+    """``source`` with a line ``#include "fibertab.glsl"`` replaced by the include's text
+    (:func:`glsl_source` of ``kind``).
 
     GLSL has no ``#include`` of its own; this is the one substitution fibertab's shaders need.
     """
     if not _INCLUDE_LINE.search(source):
         raise ParameterError('the shader has no line #include "fibertab.glsl" to expand')
-    return _INCLUDE_LINE.sub(lambda m: glsl_source(), source, count=1)
+    text = glsl_source(kind)
+    return _INCLUDE_LINE.sub(lambda m: text, source, count=1)
 
 
-def register_include(ctx: Any) -> None:
+def register_include(ctx: Any, kind: Any = None) -> None:
     """Let moderngl resolve ``#include "fibertab.glsl"`` itself in ``ctx``'s programs."""
-    ctx.includes[INCLUDE] = glsl_source()
+    ctx.includes[INCLUDE] = glsl_source(kind)
 
 
 def limits(ctx: Any) -> dict[str, int]:
     """The context's texture limits that decide the layout."""
     info = ctx.info
     return {"max_texture_size": int(info["GL_MAX_TEXTURE_SIZE"]),
-            "max_array_texture_layers": int(info["GL_MAX_ARRAY_TEXTURE_LAYERS"])}
+            "max_array_texture_layers": int(info["GL_MAX_ARRAY_TEXTURE_LAYERS"]),
+            "max_3d_texture_size": int(info.get("GL_MAX_3D_TEXTURE_SIZE", 256)),
+            "max_texture_units": int(info.get("GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS", 48))}
+
+
+def _spare_units(ctx: Any) -> tuple[int, int]:
+    """The two texture units that the other kind's samplers point at (the context's last two)."""
+    n = limits(ctx)["max_texture_units"]
+    return n - 1, n - 2
+
+
+def _set_uniforms(program: Any, values: dict[str, Any]) -> None:
+    for name, v in values.items():
+        if name not in program:  # a uniform the shader does not use is optimised away
+            continue
+        if isinstance(v, (list, tuple)):
+            arr = np.asarray(v)
+            program[name].write(arr.astype(np.int32 if arr.dtype.kind in "iub" else np.float32).tobytes())
+        else:
+            program[name].value = v
 
 
 @dataclass(frozen=True)
@@ -110,9 +164,12 @@ class Layout:
 class GLTable:
     """A table uploaded to moderngl textures; :meth:`bind` makes it the one a program looks up."""
 
+    kind = "dense"
+
     def __init__(self, ctx: Any, table: Any, *, width: int | None = None, rows: int | None = None,
                  dtype: str = "auto") -> None:
         lim = limits(ctx)
+        self.ctx = ctx
         if dtype == "auto":
             dtype = "f2" if table.meta.get("pixel_type") == "float16" else "f4"
         if dtype not in DTYPES:
@@ -154,26 +211,138 @@ class GLTable:
         """Bind the textures to the given units and set the ``ft_*`` uniforms of ``program``."""
         self.data.use(location=data_unit)
         self.axes.use(location=axes_unit)
+        spare, _ = _spare_units(self.ctx)
         values: dict[str, Any] = {"ft_data": data_unit, "ft_axes": axes_unit, "ft_dims": self.dims,
                                   "ft_width": self.layout.width, "ft_rows": self.layout.rows,
                                   "ft_count": self.count, "ft_stride": self.stride,
-                                  "ft_brdf": int(self.table.quantity == "brdf")}
-        for name, v in values.items():
-            if name not in program:  # a uniform the shader does not use is optimised away
-                continue
-            if isinstance(v, list):
-                program[name].write(np.asarray(v, dtype=np.int32).tobytes())
-            else:
-                program[name].value = v
+                                  "ft_brdf": int(self.table.quantity == "brdf"), "ft_kind": 0,
+                                  "ft_D": spare, "ft_G": spare}
+        _set_uniforms(program, values)
 
     def release(self) -> None:
         self.data.release()
         self.axes.release()
 
 
+#: the warps of docs/FORMAT.md §13.3 as the include's ft_fwarp codes
+WARP_CODES = {"cell_centres": 0, "inset_nodes": 0, "nodes": 0, "chebyshev": 1, "sqrt_nodes": 2}
+#: sub-texel weight precision assumed by :func:`filter_error_bound`: 8 bits
+FILTER_BITS = 8
+
+
+def filter_error_bound(table: Any, bits: int = FILTER_BITS) -> NDArray[np.float64]:
+    """The most a factored lookup can move when the GPU quantises its filter weights to ``bits``
+    bits, per stored factor (D, Ĝ): 2^-bits of the largest step between neighbouring texels, summed
+    over the filtered axes (φ_E, φ_L, and H for D; φ_E, φ_L, r for Ĝ), in the factors' own units.
+    The specular's bound is this Ĝ bound times c^n ρ_L^b / √(1 + κ r) ≤ 1."""
+    v = np.asarray(table.values, dtype=np.float64)
+    d, g = v[..., 0], v[..., 1:]
+    steps_d = sum(float(np.abs(np.diff(d, axis=k)).max()) for k in range(d.ndim) if d.shape[k] > 1)
+    steps_g = sum(float(np.abs(np.diff(g, axis=k)).max()) for k in (0, 1, g.ndim - 1) if g.shape[k] > 1)
+    return np.array([steps_d, steps_g]) * 2.0 ** -bits
+
+
+#: where the include skips the specular (:func:`specular_cut`): below this fraction of its peak
+SPECULAR_CUT = 2.0 ** -24
+
+
+def specular_cut(table: Any) -> float:
+    """The c = cos(θ_L + θ_V) at or below which the include takes I_s = 0 without fetching Ĝ:
+    there I_s = c^n ρ_L^b G ≤ c^n · max G ≤ 2^-24 of the specular peak, below float32's
+    resolution of it (G = Ĝ/√(1 + κ r) at the r samples; its largest value is the largest
+    specular at c = 1, the peak itself); 0 when n = 0."""
+    r = table.r_axis.samples
+    g = np.asarray(table.G_hat, dtype=np.float64) / np.sqrt(1.0 + table.kappa * r)
+    top = float(g.max()) if g.size else 0.0
+    if not (table.exponent > 0.0 and top > 0.0):
+        return 0.0
+    return float(SPECULAR_CUT ** (1.0 / table.exponent))
+
+
+class GLFactoredTable:
+    """A factored table (docs/FORMAT.md §13) uploaded to two filtered 3-D textures; :meth:`bind`
+    makes it the one a program looks up (the same include, the same ``ft_*`` functions)."""
+
+    kind = "factored"
+
+    def __init__(self, ctx: Any, table: Any, *, dtype: str = "auto") -> None:
+        from fibertab.axes import HEIGHT_AXIS, warp
+
+        if table.energy is not None:
+            raise ParameterError("an energy-conserving factored table scales its lookups by albedo grids the "
+                                 "include does not hold; upload the table as loaded")
+        lim = limits(ctx)
+        self.ctx = ctx
+        if dtype == "auto":
+            dtype = "f2" if table.meta.get("pixel_type") == "float16" else "f4"
+        if dtype not in DTYPES:
+            raise ParameterError(f"unknown texel type {dtype!r}; choose one of: auto, {', '.join(DTYPES)}")
+        self.dtype = dtype
+        vals = np.asarray(table.values, dtype=np.float32)
+        if vals.ndim == 3:  # a 4-D table: one height
+            vals = vals[:, :, None, :]
+        n_l, n_e, n_h, planes = vals.shape
+        n_r = planes - 1
+        depth = n_h * n_r
+        top = lim["max_3d_texture_size"]
+        if max(n_l, n_e, depth) > top:
+            raise GLError(f"a factored table of {n_e} x {n_l} x {depth} texels (phi_e, phi_l, H x r) exceeds "
+                          f"GL_MAX_3D_TEXTURE_SIZE = {top}")
+        # texel (x, y, z) = (i_phi_e, i_phi_l, i_H [* n_r + j]): arrays (z, y, x)
+        d = np.ascontiguousarray(vals[..., 0].transpose(2, 0, 1), dtype=DTYPES[dtype])
+        g = np.ascontiguousarray(vals[..., 1:].transpose(2, 3, 0, 1).reshape(depth, n_l, n_e), dtype=DTYPES[dtype])
+        self.D = ctx.texture3d((n_e, n_l, n_h), 1, d.tobytes(), dtype=dtype)
+        self.G = ctx.texture3d((n_e, n_l, depth), 1, g.tobytes(), dtype=dtype)
+        for tex in (self.D, self.G):
+            tex.filter = (ctx.LINEAR, ctx.LINEAR)
+            tex.repeat_x = tex.repeat_y = tex.repeat_z = False
+        by_name = {a.name: a for a in table.axes}
+        axes = [by_name["phi_l"], by_name["phi_e"], by_name.get(HEIGHT_AXIS), table.r_axis]
+        self.warp, self.w0, self.scale, self.count = [], [], [], []
+        for a in axes:
+            if a is None:  # no H axis: one texel, index 0
+                self.warp.append(0)
+                self.w0.append(0.0)
+                self.scale.append(0.0)
+                self.count.append(1)
+                continue
+            w0, w1 = (float(x) for x in warp(a.sampling, np.array([a.samples[0], a.samples[-1]])))
+            self.warp.append(WARP_CODES[a.sampling])
+            self.w0.append(w0)
+            self.scale.append((a.count - 1) / (w1 - w0))
+            self.count.append(a.count)
+        pl = by_name["phi_l"].samples
+        self.phi_l_ends = (float(pl[0]), float(pl[-1]))
+        self.powers = (table.power_d, table.power_s, table.exponent, table.kappa)
+        self.cut = specular_cut(table)
+        self.table = table
+
+    @property
+    def nbytes(self) -> int:
+        texel = np.dtype(DTYPES[self.dtype]).itemsize
+        return texel * (self.D.width * self.D.height * self.D.depth + self.G.width * self.G.height * self.G.depth)
+
+    def bind(self, program: Any, data_unit: int = 0, axes_unit: int = 1) -> None:
+        """Bind ``ft_D`` and ``ft_G`` to the given units and set the ``ft_*`` uniforms of ``program``
+        (a dense table's samplers, if the program has them, to the context's last two units)."""
+        self.D.use(location=data_unit)
+        self.G.use(location=axes_unit)
+        spare_a, spare_b = _spare_units(self.ctx)
+        _set_uniforms(program, {
+            "ft_D": data_unit, "ft_G": axes_unit, "ft_data": spare_a, "ft_axes": spare_b, "ft_kind": 1,
+            "ft_brdf": int(self.table.quantity == "brdf"), "ft_fwarp": self.warp, "ft_fw0": self.w0,
+            "ft_fscale": self.scale, "ft_fcount": self.count, "ft_fpow": self.powers,
+            "ft_fphi_l": self.phi_l_ends, "ft_fcut": self.cut})
+
+    def release(self) -> None:
+        self.D.release()
+        self.G.release()
+
+
 def upload(ctx: Any, table: Any, *, width: int | None = None, rows: int | None = None,
-           dtype: str = "auto") -> GLTable:
-    """Upload ``table`` (a :class:`~fibertab.loaders.table.Table`) to textures of the moderngl context ``ctx``.
+           dtype: str = "auto") -> "GLTable | GLFactoredTable":
+    """Upload ``table`` (a :class:`~fibertab.loaders.table.Table` or a
+    :class:`~fibertab.loaders.factored.FactoredTable`) to textures of the moderngl context ``ctx``.
 
     ``width`` and ``rows`` override the texels per row and rows per layer of the data texture
     (within the context's limits, :func:`limits`). ``dtype`` is the data texels' type: ``"f4"``
@@ -181,8 +350,12 @@ def upload(ctx: Any, table: Any, *, width: int | None = None, rows: int | None =
     or ``"auto"`` (the default: ``"f2"`` for a table stored in half floats, which loses nothing,
     else ``"f4"``).
     """
+    if getattr(table, "kind", "dense") == "factored":
+        if width is not None or rows is not None:
+            raise ParameterError("width and rows lay out a dense table's texture; a factored table is two 3-D textures")
+        return GLFactoredTable(ctx, table, dtype=dtype)
     return GLTable(ctx, table, width=width, rows=rows, dtype=dtype)
 
 
-__all__ = ["DTYPES", "upload", "GLTable", "Layout", "GLError", "limits", "glsl_source", "glsl_path", "expand_includes",
+__all__ = ["DTYPES", "KINDS", "upload", "GLTable", "GLFactoredTable", "filter_error_bound", "Layout", "GLError", "limits", "glsl_source", "glsl_path", "expand_includes",
            "register_include"]

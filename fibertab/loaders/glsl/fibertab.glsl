@@ -16,6 +16,18 @@
 //   ...
 //   vec3 colour = E * ft_shade_world(L, V, tangent, normal, ft_effective_height(H, texel), kd, ks);
 //
+// Factored tables (docs/FORMAT.md 13) are uploaded by the same fibertab.gl.upload() as
+//   ft_D     sampler3D, R32F: texel (i_phi_e, i_phi_l, i_H) = D, trilinearly filtered;
+//   ft_G     sampler3D, R32F: texel (i_phi_e, i_phi_l, i_H * n_r + j) = Ghat(r_j), trilinearly
+//            filtered in (phi_e, phi_l, r), the two heights around H by two fetches and a mix;
+// and the ft_f* uniforms: every axis maps to its texel coordinate in closed form (no search).
+// The kind is the uniform ft_kind (0 dense, 1 factored), set by bind(); a shader compiled with
+// "#define FT_FACTORED 1" (or 0) before this file has it as a constant and only that code path
+// (fibertab.gl.glsl_source(kind) and expand_includes(source, kind) write that line).
+// Hardware filtering interpolates with the GPU's sub-texel weight precision (8 bits on many
+// GPUs): a factored lookup then errs by up to 1/256 of the step between neighbouring texels
+// along each axis (docs/FORMAT.md 13.4), where the dense path's own arithmetic is float32.
+//
 // Shading (docs/FORMAT.md 9, the same in every fibertab loader): f_r (N.L) = kd/pi I_d + ks I_s,
 // with (I_d, I_s) = f (N.L) per channel; times the irradiance E of a distant light it is the
 // reflected radiance. kd is the albedo of the fibres' Lambertian surface, ks the specular colour.
@@ -28,6 +40,21 @@ uniform int ft_stride[5];     // cells between neighbours along each axis
 uniform int ft_width;         // W: texels per row of ft_data
 uniform int ft_rows;          // R: rows per layer of ft_data
 uniform int ft_brdf;          // 1: the table stores f (quantity brdf); 0: I = f (N.L) (intensity)
+
+#ifdef FT_FACTORED
+const int ft_kind = FT_FACTORED;
+#else
+uniform int ft_kind;          // 0: a dense table (ft_data, ft_axes); 1: a factored one (ft_D, ft_G)
+#endif
+uniform sampler3D ft_D;
+uniform sampler3D ft_G;
+uniform ivec4 ft_fwarp;       // per axis (phi_l, phi_e, H, r): w(x) = 0: x, 1: acos(-2x/pi), 2: sqrt(x)
+uniform vec4 ft_fw0;          // w(s_0) per axis
+uniform vec4 ft_fscale;       // (n - 1) / (w(s_{n-1}) - w(s_0)) per axis (0 for a missing H axis)
+uniform ivec4 ft_fcount;      // samples per axis (1 for a missing H axis)
+uniform vec4 ft_fpow;         // a, b, n, kappa of I_d = rho_L^a D, I_s = c^n rho_L^b Ghat / sqrt(1 + kappa r)
+uniform vec2 ft_fphi_l;       // the phi_l axis' outermost samples (a brdf table's N.L')
+uniform float ft_fcut;        // I_s is taken as 0 where c <= ft_fcut: there c^n max(Ghat) <= 2^-24 of the specular peak
 
 const float FT_SQRT3 = 1.7320508075688772;
 const float FT_INV_PI = 0.3183098861837907;
@@ -63,8 +90,73 @@ vec2 ft_cell(int c)
     return texelFetch(ft_data, ivec3(c - row * ft_width, row % ft_rows, row / ft_rows), 0).rg;
 }
 
-// (diffuse, specular) at fibre-frame angles; H is ignored by 4-D tables.
-vec2 ft_lookup_angles(float theta_l, float phi_l, float theta_v, float phi_e, float H)
+// w(x) of a factored axis' sampling (docs/FORMAT.md 13.3).
+float ft_warp(int code, float x)
+{
+    if (code == 1)
+        return acos(clamp(-x * (2.0 * FT_INV_PI), -1.0, 1.0));
+    if (code == 2)
+        return sqrt(max(x, 0.0));
+    return x;
+}
+
+// The continuous sample index u in [0, n - 1] of x on factored axis a, in closed form.
+float ft_index(int a, float x)
+{
+    return clamp((ft_warp(ft_fwarp[a], x) - ft_fw0[a]) * ft_fscale[a], 0.0, float(ft_fcount[a] - 1));
+}
+
+// A factored table's (diffuse, specular) from the angles' cosines and sines: rho = cos theta,
+// st = sin theta, phi (docs/FORMAT.md 13.4). Every branch but c > 0 is on a uniform.
+vec2 ft_factored(float rho_l, float st_l, float phi_l, float rho_v, float st_v, float phi_e, float H)
+{
+    float ul = ft_index(0, phi_l);
+    float ue = ft_index(1, phi_e);
+    float uh = ft_index(2, H);
+    vec3 n = vec3(ft_fcount.yx, ft_fcount.z);
+    float d = texture(ft_D, (vec3(ue, ul, uh) + 0.5) / n).r;
+    float c = rho_l * rho_v - st_l * st_v;   // cos(theta_l + theta_v)
+    float i_d = d;
+    if (ft_fpow.x != 1.0)
+        i_d *= ft_fpow.x == 0.0 ? 1.0 : pow(rho_l, ft_fpow.x);
+    else
+        i_d *= rho_l;
+    float i_s = 0.0;
+    if (c > ft_fcut) {
+        float r = 2.0 * rho_l * rho_v / c;
+        int n_r = ft_fcount.w;
+        // 2^-12 texel off the slab's end planes: the coordinate's float32 rounding (at most
+        // depth * 2^-24 <= 1.2e-4 texel for the 2048 planes GL guarantees) never reaches into the
+        // neighbouring height's slab
+        float ur = clamp(ft_index(3, r), 1.0 / 4096.0, float(n_r - 1) - 1.0 / 4096.0);
+        float k = min(floor(uh), max(n.z - 2.0, 0.0));
+        float depth = n.z * float(n_r);
+        vec2 xy = (vec2(ue, ul) + 0.5) / n.xy;
+        float g = texture(ft_G, vec3(xy, (k * float(n_r) + ur + 0.5) / depth)).r;
+        if (ft_fcount.z > 1) {
+            float g1 = texture(ft_G, vec3(xy, ((k + 1.0) * float(n_r) + ur + 0.5) / depth)).r;
+            g = mix(g, g1, uh - k);
+        }
+        if (ft_fpow.y != 0.0)
+            g *= pow(rho_l, ft_fpow.y);
+        i_s = pow(c, ft_fpow.z) * g * inversesqrt(1.0 + ft_fpow.w * r);
+    }
+    vec2 ds = vec2(i_d, i_s);
+    if (ft_brdf == 1) {  // divided by N.L' (theta_l' clamped to pi/2 - 0.001, phi_l' to the axis)
+        float rho = max(rho_l, 0.0009999998333333417);
+        ds /= rho * cos(clamp(phi_l, ft_fphi_l.x, ft_fphi_l.y));
+    }
+    return ds;
+}
+
+// A factored table's (diffuse, specular) at fibre-frame angles.
+vec2 ft_factored_angles(float theta_l, float phi_l, float theta_v, float phi_e, float H)
+{
+    return ft_factored(max(cos(theta_l), 0.0), sin(theta_l), phi_l, max(cos(theta_v), 0.0), sin(theta_v), phi_e, H);
+}
+
+// A dense table's (diffuse, specular) at fibre-frame angles.
+vec2 ft_dense_angles(float theta_l, float phi_l, float theta_v, float phi_e, float H)
 {
     float x[5] = float[5](theta_l, phi_l, theta_v, phi_e, H);
     int i[5];
@@ -85,6 +177,17 @@ vec2 ft_lookup_angles(float theta_l, float phi_l, float theta_v, float phi_e, fl
     return acc;
 }
 
+// (diffuse, specular) at fibre-frame angles, for either kind; H is ignored by 4-D tables.
+vec2 ft_lookup_angles(float theta_l, float phi_l, float theta_v, float phi_e, float H)
+{
+    vec2 ds;
+    if (ft_kind == 1)  // if/else, no early return: a GL that runs both sides masked skips the one not taken
+        ds = ft_factored_angles(theta_l, phi_l, theta_v, phi_e, H);
+    else
+        ds = ft_dense_angles(theta_l, phi_l, theta_v, phi_e, H);
+    return ds;
+}
+
 // Fibre-frame angles (theta, phi) of a unit vector w = (w.T, w.B, w.N) (MODEL.md 1.2).
 vec2 ft_angles(vec3 w)
 {
@@ -94,11 +197,19 @@ vec2 ft_angles(vec3 w)
 // (diffuse, specular) for unit vectors in the fibre frame; 0 below the surface (w.N <= 0).
 vec2 ft_lookup(vec3 L, vec3 V, float H)
 {
-    if (!(L.z > 0.0) || !(V.z > 0.0))
-        return vec2(0.0);
-    vec2 l = ft_angles(L);
-    vec2 v = ft_angles(V);
-    return ft_lookup_angles(l.x, l.y, v.x, v.y, H);
+    vec2 ds = vec2(0.0);
+    if (L.z > 0.0 && V.z > 0.0) {
+        if (ft_kind == 1) {  // no inverse trigonometry for theta: its cosine and sine are enough
+            float sl = clamp(L.x, -1.0, 1.0);
+            float sv = clamp(V.x, -1.0, 1.0);
+            ds = ft_factored(sqrt(1.0 - sl * sl), sl, atan(L.y, L.z), sqrt(1.0 - sv * sv), sv, atan(V.y, V.z), H);
+        } else {
+            vec2 l = ft_angles(L);
+            vec2 v = ft_angles(V);
+            ds = ft_dense_angles(l.x, l.y, v.x, v.y, H);
+        }
+    }
+    return ds;
 }
 
 // The fibre frame of a world-space tangent and normal: rows T, B, N (the normal is kept, the
