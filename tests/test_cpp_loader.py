@@ -7,6 +7,7 @@ nlohmann-json3-dev, which .ci/run installs); the tests skip with the reason when
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 from pathlib import Path
@@ -185,3 +186,152 @@ def test_example_program_builds_and_runs(tables, tmp_path):
     want = fibertab.load(tables["5d"]).eval_angles(*np.radians([25, 40, -20, -5]), 0.8)
     np.testing.assert_allclose([d, s], want, rtol=1e-8)
     assert "hast2006" in proc.stdout and "H[4:" in proc.stdout
+
+
+# --- factored tables (docs/FORMAT.md §13) ----------------------------------------------------
+
+@pytest.fixture(scope="module")
+def factored_files(runtime, tmp_path_factory):
+    """Factored tables of every shape: the factored default (hast2006, n = 20), a 4-D one at a fixed
+    H, a brdf one, spec_cos (b = 1), Banks (D = Ĝ = 1, a = p) and half floats."""
+    from fibertab.tabulate.factored import make_factored_spec, tabulate_factored
+
+    folder = tmp_path_factory.mktemp("cpp_factored")
+    specs = {
+        "default": make_spec(factored=True),
+        "fixed": make_factored_spec("hast2006", phi_l=7, phi_e=9, height=0.8, r_samples=5),
+        "brdf": make_factored_spec("hast2006", phi_l=6, phi_e=8, heights=3, r_samples=5, quantity="brdf"),
+        "spec_cos": make_factored_spec("hast2006", {"spec_cos": True}, phi_l=6, phi_e=7, heights=3, r_samples=6),
+        "banks": make_factored_spec("banks1994", {"compensation": 1.3}),
+        "half": make_factored_spec("poulin1990", phi_l=6, phi_e=6, r_samples=4, precision="half"),
+    }
+    return {k: exrio.write_factored(folder / f"{k}.exr", tabulate(s, runtime)) for k, s in specs.items()}
+
+
+def _factored_points(rng, n, table):
+    pts = [rng.uniform(-HP, HP, n) for _ in range(4)]
+    pts.append(rng.uniform(-0.2, SQRT3 + 0.2, n) if table.has_height else np.full(n, table.fixed_height or 0.0))
+    pts = np.array(pts).T
+    pts[: n // 10, :4] = rng.choice([-HP, HP, -2.0, 2.0], (n // 10, 4))  # the horizon, the poles, beyond
+    by_name = {a.name: a for a in table.axes}
+    for col, name in ((1, "phi_l"), (3, "phi_e"), (4, "H")):  # on the samples
+        if name in by_name:
+            pts[n // 10: n // 5, col] = rng.choice(by_name[name].samples, n // 10)
+    return pts
+
+
+@pytest.mark.parametrize("name", ["default", "fixed", "brdf", "spec_cos", "banks", "half"])
+def test_factored_lookups_match_the_python_loader(name, probe, factored_files, rng):
+    """20 000 lookups of the factored default (4000 of the others) agree with FactoredTable to 1e-7
+    (relative to the largest value: a brdf table's grow like 1/N·L')."""
+    table = fibertab.load(factored_files[name])
+    assert table.kind == "factored"
+    n = 20000 if name == "default" else 4000
+    pts = _factored_points(rng, n, table)
+    if table.has_height or table.fixed_height is not None:
+        lines = ["h " + " ".join(repr(float(v)) for v in p) for p in pts]
+    else:  # Banks: no height at all
+        lines = ["a " + " ".join(repr(float(v)) for v in p[:4]) for p in pts]
+    got = _numbers(_ask(probe, factored_files[name], lines))
+    want = table.eval_angles(*pts[:, :4].T, pts[:, 4] if table.has_height else None)
+    scale = max(1.0, float(np.abs(want).max()))
+    assert np.abs(got - want).max() <= 1e-7 * scale, np.abs(got - want).max()
+    assert (want[:, 1] > 0.1 * want[:, 1].max()).sum() > 10
+
+
+def test_factored_vectors_heights_and_topology_match(probe, factored_files, rng):
+    path = factored_files["spec_cos"]
+    table = fibertab.load(path)
+    n = 500
+    tl, pl, tv, pe = (rng.uniform(-HP, HP, n) for _ in range(4))
+    H, b = rng.uniform(0, SQRT3, n), rng.uniform(0, 1, n)
+    L, V = direction(tl, pl), direction(tv, pe)
+    V[:50, 2] *= -1
+    lines = [f"w {' '.join(map(repr, map(float, [*L[k], *V[k], H[k]])))}" for k in range(n)]
+    lines += [f"m {' '.join(map(repr, map(float, [tl[k], pl[k], tv[k], pe[k], H[k], b[k]])))}" for k in range(n)]
+    lines += ["h nan 0.1 0.2 0.3 0.5", "a 0.1 0.2 0.3 0.4"]
+    answers = _ask(probe, path, lines)
+    got = _numbers(answers[: 2 * n])
+    np.testing.assert_allclose(got[:n], table.eval(L, V, H), rtol=0, atol=1e-7)
+    assert (got[:50] == 0).all()
+    np.testing.assert_allclose(got[n:], table.eval_angles(tl, pl, tv, pe, H, topology=b), rtol=0, atol=1e-7)
+    assert all(np.isnan(float(v)) for v in answers[-2].split()) and np.isnan(table.eval_angles(np.nan, 0.1, 0.2, 0.3, 0.5)).all()
+    assert answers[-1].startswith("ERR ParameterError\t")  # a 5-D table needs its H, as for dense tables
+
+
+def test_the_sound_factored_tables_load(probe, factored_files):
+    for path in factored_files.values():
+        assert _check(probe, path) == (0, "ok")
+
+
+def _factored_damage(sound, folder):
+    """Damaged factored files for the rules that a factored file shares with a dense one (R44, R47,
+    R49–R52 of FORMAT.md §10): (path, max_cells) by rule."""
+    import OpenEXR
+
+    from factored_cases import _read, write
+
+    _, doc, image = _read(sound)
+    data = sound.read_bytes()
+    (folder / "r49.exr").write_bytes(data[: len(data) - 40])  # the last chunk cut short
+    nan = image.copy()
+    nan[1, 2] = np.nan
+    small = write(folder / "r44.exr", doc, np.ascontiguousarray(image[: image.shape[0] // 2]))
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage, "fibertab": json.dumps(doc)}
+    OpenEXR.File(header, {"factors": (image * 1000).astype(np.uint32)}).write(str(folder / "r50.exr"))
+    return {"R44": (small, None), "R47": (sound, 100), "R49": (folder / "r49.exr", None),
+            "R50": (folder / "r50.exr", None), "R51": (write(folder / "r51.exr", doc, image.astype(np.float16)), None),
+            "R52": (write(folder / "r52.exr", doc, nan), None)}
+
+
+@pytest.fixture(scope="module")
+def factored_sound(runtime, tmp_path_factory):
+    from fibertab.tabulate.factored import make_factored_spec, tabulate_factored
+
+    tab = tabulate_factored(make_factored_spec("hast2006", phi_l=6, phi_e=6, heights=3, r_samples=4), runtime)
+    return exrio.write_factored(tmp_path_factory.mktemp("fsound") / "sound.exr", tab)
+
+
+@pytest.mark.parametrize("fid", [f"F{k}" for k in range(1, 29)] + ["R44", "R47", "R49", "R50", "R51", "R52", "R17"])
+def test_refuses_the_damaged_factored_files_the_python_loader_refuses(fid, probe, factored_sound, tmp_path):
+    """Every refusal of FORMAT.md §13.6 (tests/factored_cases.py) and the §10 rules a factored file
+    shares: the same error class and, word for word, the same message as the Python loader."""
+    from factored_cases import FCASES, edit, factored_refusals
+
+    max_cells = None
+    if fid.startswith("F"):
+        path = FCASES[fid](factored_sound, tmp_path)
+        pattern = factored_refusals()[fid].pattern(path)
+    elif fid == "R17":
+        path = edit(lambda d: d.update(format_version=3))(factored_sound, tmp_path)
+        pattern = refusals()[fid].pattern(path)
+    else:
+        path, max_cells = _factored_damage(factored_sound, tmp_path)[fid]
+        pattern = refusals()[fid].pattern(path)
+    with pytest.raises(errors.TableFileError) as info:
+        fibertab.load(path, **({} if max_cells is None else {"max_cells": max_cells}))
+    rc, out = _check(probe, path, max_cells)
+    assert rc == 3, out
+    kind, message = out.split("\t", 1)
+    assert kind == type(info.value).__name__
+    assert pattern.match(message), f"{fid}: {message}"
+    if fid not in ("R49",):  # R49 carries the EXR library's own words
+        assert message == str(info.value)
+
+
+def test_a_version_2_dense_document_is_dense_in_cpp(probe, tables, tmp_path, rng):
+    """FORMAT.md §13.2: a version-2 document with kind "dense" (or none) is a dense table."""
+    import OpenEXR
+
+    f = OpenEXR.File(str(tables["5d"]), separate_channels=True)
+    doc = json.loads(f.header()["fibertab"])
+    chans = {k: np.array(v.pixels) for k, v in f.channels().items()}
+    for extra in ({"kind": "dense"}, {}):
+        doc2 = dict(doc, format_version=2, **extra)
+        path = tmp_path / f"v2{len(extra)}.exr"
+        OpenEXR.File({"fibertab": json.dumps(doc2)}, chans).write(str(path))
+        assert _check(probe, path) == (0, "ok")
+        table = fibertab.load(path)
+        pts = _points(rng, 200, table)
+        got = _numbers(_ask(probe, path, ["h " + " ".join(repr(float(v)) for v in p) for p in pts]))
+        np.testing.assert_allclose(got, table.eval_angles(*pts.T), rtol=0, atol=1e-7)

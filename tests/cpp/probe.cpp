@@ -33,7 +33,9 @@ int main(int argc, char** argv) {
             std::string op;
             in >> op;
             double v[7] = {0, 0, 0, 0, 0, 0, 0};
-            for (double& x : v) in >> x;
+            std::string word;
+            for (double& x : v)  // strtod reads "nan" and "inf" too, which operator>> does not
+                if (in >> word) x = std::strtod(word.c_str(), nullptr);
             try {
                 std::array<double, 2> ds{};
                 if (op == "a") ds = table.lookup(v[0], v[1], v[2], v[3]);

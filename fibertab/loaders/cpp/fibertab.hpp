@@ -4,6 +4,8 @@
 // which it follows to the letter: it opens a single-part scanline OpenEXR file, checks every
 // rule of FORMAT.md §10 with the same messages, unfolds folded axes (§8), and looks values up
 // multilinearly in the axes' own samples, clamping outside them (§9), in double precision.
+// Factored tables (§13, format version 2) load through the same Table::load and answer the same
+// lookups from their factors D and Ĝ (class FactoredTable, closed-form index maps, §13.4).
 //
 // Needs OpenEXR's C++ library (3.x; Debian: libopenexr-dev) and nlohmann's JSON header
 // (Debian: nlohmann-json3-dev):
@@ -41,6 +43,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -55,6 +58,7 @@ using json = nlohmann::json;
 // --- constants of FORMAT.md -------------------------------------------------------------------
 
 inline constexpr int FORMAT_VERSION = 1;
+inline constexpr int FACTORED_FORMAT_VERSION = 2;  // §13: factored tables (dense ones may carry it too)
 inline constexpr std::size_t MAX_JSON_BYTES = std::size_t(16) << 20;  // §5
 inline constexpr int MAX_JSON_DEPTH = 16;
 inline constexpr std::uint64_t MAX_CELLS = std::uint64_t(1) << 34;  // stored cells, §5
@@ -214,6 +218,8 @@ inline Axis check_axis(const json& obj, const std::string& where) {
     return a;
 }
 
+inline std::vector<Axis> check_factored(const json& doc, const std::string& where);
+
 // The document (R14–R43): the axes it describes, in canonical order, stored (folded) counts.
 inline std::vector<Axis> check(const json& doc, const std::string& where) {
     need(doc.is_object(), where, "the fibertab document is not a JSON object");
@@ -222,12 +228,18 @@ inline std::vector<Axis> check(const json& doc, const std::string& where) {
     need(doc.contains("format_version") && doc["format_version"].is_number_integer(), where,
          "format_version is missing or not an integer");
     const json& version = doc["format_version"];
-    if (version != json(FORMAT_VERSION)) {
-        bool newer = version.is_number_unsigned() ? version.get<std::uint64_t>() > std::uint64_t(FORMAT_VERSION)
-                                                  : version.get<std::int64_t>() > FORMAT_VERSION;
+    if (version != json(FORMAT_VERSION) && version != json(FACTORED_FORMAT_VERSION)) {
+        bool newer = version.is_number_unsigned() ? version.get<std::uint64_t>() > std::uint64_t(FACTORED_FORMAT_VERSION)
+                                                  : version.get<std::int64_t>() > FACTORED_FORMAT_VERSION;
         throw Error("FormatVersionError", where + ": fibertab format version " + version.dump() +
-                                              ", but this fibertab reads version " + std::to_string(FORMAT_VERSION) +
-                                              " only" + (newer ? "; upgrade fibertab" : ""));
+                                              ", but this fibertab reads versions " + std::to_string(FORMAT_VERSION) +
+                                              " to " + std::to_string(FACTORED_FORMAT_VERSION) + " only" +
+                                              (newer ? "; upgrade fibertab" : ""));
+    }
+    if (version == json(FACTORED_FORMAT_VERSION) && doc.contains("kind")) {  // §13.2: absent means dense
+        const json& kind = doc["kind"];
+        need(kind == "dense" || kind == "factored", where, "kind must be \"dense\" or \"factored\"; got " + shown(kind));
+        if (kind == "factored") return check_factored(doc, where);
     }
     for (const char* key : {"model", "quantity", "pixel_type", "axes", "layout", "channels", "symmetry"})
         need(doc.contains(key), where, std::string("the document has no '") + key + "'");
@@ -337,7 +349,265 @@ inline const char* type_name(Imf::PixelType t) {
     }
 }
 
+// --- factored tables (FORMAT.md §13) ----------------------------------------------------------
+
+inline constexpr double HALF_PI = 1.5707963267948966;
+inline constexpr double BRDF_THETA_EDGE = HALF_PI - 1e-3;  // §13.1: a brdf lookup's clamp of θ_L
+inline const std::array<const char*, 5> WARP_NAMES = {"cell_centres", "inset_nodes", "nodes", "chebyshev", "sqrt_nodes"};
+
+// Whether a version-2 document is a factored table (§13.2; a version-1 document is dense).
+inline bool is_factored(const json& doc) {
+    return doc.is_object() && doc.contains("format_version") && doc["format_version"] == json(2) &&
+           doc.contains("kind") && doc["kind"] == "factored";
+}
+
+// The warp w(x) of a factored axis' sampling (§13.3), its argument clamped into its domain.
+inline double warp(const std::string& sampling, double x) {
+    if (sampling == "chebyshev") return std::acos(std::min(std::max(-x / HALF_PI, -1.0), 1.0));
+    if (sampling == "sqrt_nodes") return std::sqrt(std::max(x, 0.0));
+    return x;
+}
+
+inline const char* warp_formula(const std::string& sampling) {
+    if (sampling == "chebyshev") return "acos(-2x/pi)";
+    if (sampling == "sqrt_nodes") return "sqrt(x)";
+    return "x";
+}
+
+// Whether the samples are equally spaced in their warp, to 1e-9 of its range (F18).
+inline bool evenly_warped(const Axis& a, double rtol = 1e-9) {
+    const std::size_t n = a.count();
+    if (n < 2) return false;
+    std::vector<double> w(n);
+    for (std::size_t i = 0; i < n; ++i) w[i] = warp(a.sampling, a.samples[i]);
+    const double step = (w[n - 1] - w[0]) / double(n - 1);
+    if (!(step > 0.0)) return false;
+    const double tol = rtol * std::max(1.0, std::fabs(w[n - 1]));
+    for (std::size_t i = 0; i < n; ++i)
+        if (!(std::fabs(w[i] - (w[0] + step * double(i))) <= tol)) return false;
+    return true;
+}
+
+inline bool factor_number(const json& obj, const char* key) {
+    return obj.is_object() && obj.contains(key) && obj[key].is_number() && std::isfinite(obj[key].get<double>()) &&
+           obj[key].get<double>() >= 0.0;
+}
+
+// One axis object of a factored document (F7–F18).
+inline Axis check_factored_axis(const json& obj, const std::string& where) {
+    need(obj.is_object() && obj.contains("name") && obj.contains("samples"), where, "an axis lacks its name or samples");
+    const json& jname = obj["name"];
+    const bool known = jname == "phi_l" || jname == "phi_e" || jname == "H" || jname == "r";
+    need(jname.is_string() && known, where, "unknown axis " + shown(jname));
+    Axis a;
+    a.name = jname.get<std::string>();
+    const json& s = obj["samples"];
+    bool ok = s.is_array() && s.size() >= MIN_AXIS_SAMPLES && s.size() <= MAX_AXIS_SAMPLES;
+    if (ok)
+        for (const json& v : s) ok = ok && v.is_number();
+    need(ok, where, "axis " + a.name + ": 'samples' must list " + std::to_string(MIN_AXIS_SAMPLES) + " to " +
+                    std::to_string(MAX_AXIS_SAMPLES) + " numbers");
+    need(obj.contains("count") && obj["count"].is_number_integer() && obj["count"] == json(s.size()), where,
+         "axis " + a.name + ": count does not match its samples");
+    need(!obj.contains("folded") || obj["folded"] == json(false), where,
+         "axis " + a.name + ": a factored table folds no axis");
+    const json sampling = obj.contains("sampling") ? obj["sampling"] : json();
+    bool known_sampling = false;
+    for (const char* w : WARP_NAMES) known_sampling = known_sampling || sampling == w;
+    std::vector<std::string> warps(WARP_NAMES.begin(), WARP_NAMES.end());
+    need(sampling.is_string() && known_sampling, where,
+         "axis " + a.name + ": a factored table's sampling must be one of " + joined(warps) + "; got " + shown(sampling));
+    const json* dom = obj.contains("domain") ? &obj["domain"] : nullptr;
+    need(dom && dom->is_array() && dom->size() == 2 && (*dom)[0].is_number() && (*dom)[1].is_number(), where,
+         "axis " + a.name + ": 'domain' must be two numbers");
+    a.sampling = sampling.get<std::string>();
+    a.domain = {(*dom)[0].get<double>(), (*dom)[1].get<double>()};
+    for (const json& v : s) a.samples.push_back(v.get<double>());
+    for (std::size_t i = 1; i < a.samples.size(); ++i)
+        need(a.samples[i] > a.samples[i - 1], where, "axis " + a.name + ": samples must increase");
+    if (a.name == "r") {
+        need(a.samples.front() >= 0.0, where, "axis r: samples must be ≥ 0");
+    } else if (a.name == "H") {
+        need(a.samples.front() >= 0.0 && a.samples.back() <= SQRT3 + 1e-12, where, "axis H: samples must lie in [0, √3]");
+    } else {
+        bool inside = true;
+        for (double v : a.samples) inside = inside && std::fabs(v) < HALF_PI;
+        need(inside, where, "axis " + a.name + ": samples must lie in (−π/2, π/2)");
+    }
+    need(evenly_warped(a), where, "axis " + a.name + ": its samples are not equally spaced in its sampling's index map " +
+                                      warp_formula(a.sampling));
+    return a;
+}
+
+// A factored document (FORMAT.md §13.6, F2–F27; format, version and kind are checked): its axes
+// in the order phi_l, phi_e[, H], r.
+inline std::vector<Axis> check_factored(const json& doc, const std::string& where) {
+    for (const char* key : {"model", "quantity", "pixel_type", "axes", "factors", "layout", "channels"})
+        need(doc.contains(key), where, std::string("the document has no '") + key + "'");
+    const json& model = doc["model"];
+    need(model.is_object() && model.contains("name") && model["name"].is_string() && model.contains("parameters") &&
+             model["parameters"].is_object(),
+         where, "'model' must be an object with a string 'name' and an object 'parameters'");
+    const json& q = doc["quantity"];
+    need(q == "intensity" || q == "brdf", where, "quantity must be \"intensity\" or \"brdf\"; got " + shown(q));
+    const json& pt = doc["pixel_type"];
+    need(pt == "float32" || pt == "float16", where, "pixel_type must be \"float32\" or \"float16\"; got " + shown(pt));
+    const json& jaxes = doc["axes"];
+    need(jaxes.is_array() && jaxes.size() >= 3 && jaxes.size() <= 4, where, "a factored table's 'axes' must list 3 or 4 axes");
+    std::vector<Axis> axes;
+    for (const json& obj : jaxes) axes.push_back(check_factored_axis(obj, where));
+    std::vector<std::string> names;
+    for (const Axis& a : axes) names.push_back(a.name);
+    const bool five = names == std::vector<std::string>{"phi_l", "phi_e", "H", "r"};
+    need(five || names == std::vector<std::string>{"phi_l", "phi_e", "r"}, where,
+         "a factored table's axes must be phi_l, phi_e [, H], r in that order; got " + joined(names));
+    const std::size_t n_h = five ? axes[2].count() : 1, planes = 1 + axes.back().count();
+    const auto [values, too_many] = product({n_h, axes[0].count(), axes[1].count(), planes}, MAX_CELLS);
+    need(!too_many, where, "the axes describe " + values + " values, more than the " + std::to_string(MAX_CELLS) +
+                               " allowed");
+    if (doc.contains("fixed")) {
+        const json& fixed = doc["fixed"];
+        need(fixed.is_object(), where, "'fixed' must be an object");
+        if (fixed.contains("H")) {
+            const json& h = fixed["H"];
+            need(!five && h.is_number() && h.get<double>() >= 0.0 && h.get<double>() <= SQRT3, where,
+                 "fixed H must be a number in [0, √3], in a table without an H axis");
+        }
+    }
+    const json& fac = doc["factors"];
+    const bool fac_ok = fac.is_object() && fac.contains("diffuse") && fac.contains("specular") &&
+                        factor_number(fac["diffuse"], "cos_theta_l_power") &&
+                        factor_number(fac["specular"], "cos_theta_l_power") &&
+                        factor_number(fac["specular"], "exponent") && factor_number(fac["specular"], "kappa");
+    need(fac_ok, where, "'factors' must give diffuse.cos_theta_l_power and specular.exponent, "
+                        "specular.cos_theta_l_power and specular.kappa as numbers ≥ 0");
+    const json& lay = doc["layout"];
+    need(lay.is_object() && lay.contains("width") && lay["width"].is_number_integer() && lay.contains("height") &&
+             lay["height"].is_number_integer(),
+         where, "the layout lacks its width and height");
+    const std::vector<std::string> order = five ? std::vector<std::string>{"H", "phi_l", "plane", "phi_e"}
+                                                : std::vector<std::string>{"phi_l", "plane", "phi_e"};
+    const std::vector<std::string> rows = five ? std::vector<std::string>{"H", "phi_l"} : std::vector<std::string>{"phi_l"};
+    const std::vector<std::string> columns = {"plane", "phi_e"};
+    need(lay.contains("storage_order") && lay["storage_order"] == json(order) && lay.contains("rows") &&
+             lay["rows"] == json(rows) && lay.contains("columns") && lay["columns"] == json(columns),
+         where, "the layout must have storage_order " + joined(order) + ", rows " + joined(rows) + " and columns " +
+                    joined(columns));
+    need(lay.contains("planes") && lay["planes"] == json(planes) && lay["width"] == json(planes * axes[1].count()) &&
+             lay["height"] == json(n_h * axes[0].count()),
+         where, "the layout's planes, width x height do not match the axes' sample counts");
+    const json& ch = doc["channels"];
+    need(ch.is_array() && ch.size() == 1 && ch[0].is_object() && ch[0].contains("name") && ch[0]["name"] == "factors",
+         where, "a factored table's channels must be 'factors'");
+    return axes;
+}
+
 }  // namespace detail
+
+// A factored table in memory (FORMAT.md §13): D and Ĝ on the axes (phi_l, phi_e[, H], r), and the
+// lookup of §13.4, in double precision and in the order of the Python loader's FactoredTable.
+// Table::load returns a Table that holds one of these for a factored file; its lookup, eval and
+// lookup_topology answer from it, so callers need not know the kind.
+class FactoredTable {
+public:
+    // The image (rows (H, phi_l), columns (plane, phi_e), §13.5) of a checked document.
+    FactoredTable(const json& meta, std::vector<Axis> axes, const std::vector<float>& image)
+        : axes_(std::move(axes)) {
+        const json& fac = meta["factors"];
+        power_d_ = fac["diffuse"]["cos_theta_l_power"].get<double>();
+        power_s_ = fac["specular"]["cos_theta_l_power"].get<double>();
+        exponent_ = fac["specular"]["exponent"].get<double>();
+        kappa_ = fac["specular"]["kappa"].get<double>();
+        brdf_ = meta["quantity"] == "brdf";
+        const bool five = axes_.size() == 4;
+        const std::size_t nl = axes_[0].count(), ne = axes_[1].count(), nh = five ? axes_[2].count() : 1;
+        planes_ = 1 + axes_.back().count();
+        values_.resize(nl * ne * nh * planes_);
+        for (std::size_t ih = 0; ih < nh; ++ih)  // canonical (phi_l, phi_e[, H], plane), the last fastest
+            for (std::size_t il = 0; il < nl; ++il)
+                for (std::size_t p = 0; p < planes_; ++p)
+                    for (std::size_t ie = 0; ie < ne; ++ie)
+                        values_[((il * ne + ie) * nh + ih) * planes_ + p] =
+                            image[(ih * nl + il) * (planes_ * ne) + p * ne + ie];
+        dims_ = {nl, ne};
+        if (five) dims_.push_back(nh);
+        strides_.assign(dims_.size(), planes_);
+        for (std::size_t a = dims_.size() - 1; a-- > 0;) strides_[a] = strides_[a + 1] * dims_[a + 1];
+        for (const Axis& a : axes_) {
+            const double w0 = detail::warp(a.sampling, a.samples.front()), w1 = detail::warp(a.sampling, a.samples.back());
+            w0_.push_back(w0);
+            scale_.push_back(double(a.count() - 1) / (w1 - w0));
+        }
+    }
+
+    // The axes (phi_l, phi_e[, H], r).
+    const std::vector<Axis>& axes() const { return axes_; }
+    bool has_height() const { return axes_.size() == 4; }
+    // The values, (n_phi_l, n_phi_e[, n_H], planes) with the last fastest: plane 0 = D, 1 + j = Ĝ(r_j).
+    const std::vector<float>& values() const { return values_; }
+    std::size_t planes() const { return planes_; }
+
+    // The continuous sample index of x on axis a, from its sampling's warp (§13.3), clamped.
+    double index(std::size_t a, double x) const {
+        const double n1 = double(axes_[a].count() - 1);
+        const double u = (detail::warp(axes_[a].sampling, x) - w0_[a]) * scale_[a];
+        return std::min(std::max(u, 0.0), n1);
+    }
+
+    // (diffuse, specular) at fibre-frame angles (H ignored without an H axis), §13.4.
+    std::array<double, 2> evaluate(double tl, double pl, double tv, double pe, double H) const {
+        const double nan = std::numeric_limits<double>::quiet_NaN();
+        if (std::isnan(tl) || std::isnan(pl) || std::isnan(tv) || std::isnan(pe) || (has_height() && std::isnan(H)))
+            return {nan, nan};
+        const double xs[3] = {pl, pe, H};
+        const std::size_t k = dims_.size();
+        std::size_t i[3];
+        double t[3];
+        for (std::size_t a = 0; a < k; ++a) {
+            const double u = index(a, xs[a]);
+            i[a] = std::min(std::size_t(std::floor(u)), dims_[a] - 2);
+            t[a] = u - double(i[a]);
+        }
+        const double rho_l = std::max(std::cos(tl), 0.0), rho_v = std::max(std::cos(tv), 0.0), c = std::cos(tl + tv);
+        const bool lit = c > 0.0;
+        double r = lit ? 2.0 * rho_l * rho_v / c : 0.0;
+        if (!std::isfinite(r)) r = axes_.back().samples.back();
+        const double ur = index(axes_.size() - 1, r);
+        const std::size_t n_r = planes_ - 1;
+        const std::size_t j = n_r > 1 ? std::min(std::size_t(std::floor(ur)), n_r - 2) : 0;
+        const double tr = ur - double(j);
+        double d = 0.0, g = 0.0;
+        for (std::size_t corner = 0; corner < (std::size_t(1) << k); ++corner) {
+            double w = 1.0;
+            std::size_t o = 0;
+            for (std::size_t a = 0; a < k; ++a) {
+                const bool up = (corner >> a) & 1;
+                w *= up ? t[a] : 1.0 - t[a];
+                o += (i[a] + up) * strides_[a];
+            }
+            d += w * double(values_[o]);
+            g += n_r > 1 ? w * ((1.0 - tr) * double(values_[o + 1 + j]) + tr * double(values_[o + 2 + j]))
+                         : w * double(values_[o + 1]);
+        }
+        const double i_d = power_d_ != 1.0 ? std::pow(rho_l, power_d_) * d : rho_l * d;
+        const double cn = lit ? std::exp(exponent_ * std::log(c)) : 0.0;
+        const double i_s = cn * (power_s_ != 0.0 ? std::pow(rho_l, power_s_) : 1.0) * g / std::sqrt(1.0 + kappa_ * r);
+        if (!brdf_) return {i_d, i_s};
+        const std::vector<double>& pa = axes_[0].samples;
+        const double n_dot_l = std::cos(std::min(std::max(tl, -detail::BRDF_THETA_EDGE), detail::BRDF_THETA_EDGE)) *
+                               std::cos(std::min(std::max(pl, pa.front()), pa.back()));
+        return {i_d / n_dot_l, i_s / n_dot_l};
+    }
+
+private:
+    std::vector<Axis> axes_;
+    std::vector<float> values_;
+    std::vector<std::size_t> dims_, strides_;
+    std::vector<double> w0_, scale_;
+    std::size_t planes_ = 0;
+    double power_d_ = 1.0, power_s_ = 0.0, exponent_ = 0.0, kappa_ = 0.0;
+    bool brdf_ = false;
+};
 
 class Table {
 public:
@@ -396,7 +666,10 @@ public:
         std::vector<std::string> names;
         for (auto it = header.channels().begin(); it != header.channels().end(); ++it) names.push_back(it.name());
         std::sort(names.begin(), names.end());
-        if (names != std::vector<std::string>{"diffuse", "specular"})
+        const bool factored = is_factored(doc);
+        if (factored && names != std::vector<std::string>{"factors"})
+            corrupt(q, "the channels are " + (names.empty() ? std::string("none") : joined(names)) + ", not factors");
+        if (!factored && names != std::vector<std::string>{"diffuse", "specular"})
             corrupt(q, "the channels are " + (names.empty() ? std::string("none") : joined(names)) +
                            ", not diffuse and specular");
         for (auto it = header.channels().begin(); it != header.channels().end(); ++it)
@@ -404,6 +677,7 @@ public:
                 corrupt(q, std::string("channel ") + it.name() + " is subsampled (" +
                                std::to_string(it.channel().xSampling) + " x " + std::to_string(it.channel().ySampling) +
                                "); a table stores every pixel");
+        if (factored) return load_factored(*file, header, std::move(doc), std::move(axes), path, max_cells);
 
         // the loader's limits (R47, R48), before any pixel is read
         std::uint64_t cells = 1;
@@ -457,16 +731,21 @@ public:
 
     const json& meta() const { return meta_; }
     const std::string& path() const { return path_; }
+    // "dense" or "factored" (FORMAT.md §13); a factored table's factors are in factored().
+    std::string kind() const { return factored_ ? "factored" : "dense"; }
+    const FactoredTable* factored() const { return factored_.get(); }
     std::string model() const { return meta_["model"]["name"].get<std::string>(); }
     std::string quantity() const { return meta_["quantity"].get<std::string>(); }
-    // The axes, unfolded, in canonical order (theta_l, phi_l, theta_v, phi_e[, H]).
-    const std::vector<Axis>& axes() const { return axes_; }
-    bool has_height() const { return axes_.size() == 5; }
+    // The axes, unfolded, in canonical order (theta_l, phi_l, theta_v, phi_e[, H]); a factored
+    // table's are (phi_l, phi_e[, H], r).
+    const std::vector<Axis>& axes() const { return factored_ ? factored_->axes() : axes_; }
+    bool has_height() const { return factored_ ? factored_->has_height() : axes_.size() == 5; }
     std::optional<double> fixed_height() const {
         if (meta_.contains("fixed") && meta_["fixed"].contains("H")) return meta_["fixed"]["H"].get<double>();
         return std::nullopt;
     }
-    // The cells, unfolded, canonical order with the last axis fastest: (diffuse, specular) pairs.
+    // The cells, unfolded, canonical order with the last axis fastest: (diffuse, specular) pairs
+    // (empty for a factored table).
     const std::vector<float>& data() const { return data_; }
 
     // (diffuse, specular) of a 4-D table (FORMAT.md §9).
@@ -586,6 +865,7 @@ private:
     // Multilinear interpolation over the 2^k corners, in the order of the Python loader (corner
     // bit a for axis a, weights multiplied axis by axis, sums in corner order).
     std::array<double, 2> interpolate(const std::array<double, 5>& x) const {
+        if (factored_) return factored_->evaluate(x[0], x[1], x[2], x[3], x[4]);
         const std::size_t k = axes_.size();
         std::size_t i[5];
         double t[5];
@@ -636,11 +916,60 @@ private:
         if (!ok) detail::corrupt(q, "its header holds text that is not UTF-8");
     }
 
+    Table(json meta, std::shared_ptr<const FactoredTable> factored, std::string path)
+        : meta_(std::move(meta)), path_(std::move(path)), factored_(std::move(factored)) {}
+
+    // The rest of load() for a factored file (§13.6): R47 and R48 on its values, the one channel.
+    static Table load_factored(Imf::MultiPartInputFile& file, const Imf::Header& header, json doc,
+                               std::vector<Axis> axes, const std::string& path, std::uint64_t max_cells) {
+        using namespace detail;
+        const std::string q = quoted(path);
+        std::uint64_t cells = 1;
+        std::vector<std::string> counts;
+        for (const Axis& a : axes) counts.push_back(std::to_string(a.count()));
+        for (std::size_t a = 0; a + 1 < axes.size(); ++a) cells *= axes[a].count();
+        cells *= 1 + axes.back().count();  // every plane of every (phi_l, phi_e[, H])
+        const std::string shape = joined(counts, "x");
+        if (cells > max_cells)
+            throw Error("TableFileError", q + ": its axes (" + shape + ") describe " + std::to_string(cells) +
+                                              " cells, more than the " + std::to_string(max_cells) +
+                                              " this loader accepts; pass max_cells=... to load larger tables");
+        const double need_bytes = double(cells) * 4.0;
+        if (auto mem = memory_bytes(); mem && need_bytes > double(*mem / 2))
+            throw Error("TableFileError", q + ": the table (" + shape + ", " + gib(need_bytes) +
+                                              " GiB) needs more than half of this machine's " + gib(double(*mem)) +
+                                              " GiB of memory");
+        const Imath::Box2i dw = header.dataWindow();
+        const std::size_t pixels = std::size_t(dw.max.x - dw.min.x + 1) * std::size_t(dw.max.y - dw.min.y + 1);
+        std::vector<float> image(pixels);
+        try {
+            Imf::InputPart part(file, 0);
+            Imf::FrameBuffer fb;
+            fb.insert("factors", Imf::Slice::Make(Imf::FLOAT, image.data(), dw));
+            part.setFrameBuffer(fb);
+            part.readPixels(dw.min.y, dw.max.y);
+        } catch (const std::exception& e) {
+            corrupt(q, std::string("its pixels cannot be read (truncated or damaged): ") + e.what());
+        }
+        const std::string pixel_type = doc["pixel_type"].get<std::string>();
+        const Imf::PixelType t = header.channels().findChannel("factors")->type;
+        if (t != Imf::HALF && t != Imf::FLOAT)
+            corrupt(q, std::string("channel factors holds ") + type_name(t) + " pixels; tables hold float32 or float16");
+        if (type_name(t) != pixel_type)
+            corrupt(q, std::string("channel factors holds ") + type_name(t) + " pixels, but the header says " + pixel_type);
+        std::size_t bad = 0;
+        for (float v : image) bad += !std::isfinite(v);
+        if (bad) corrupt(q, "channel factors holds " + std::to_string(bad) + " non-finite values (NaN or infinity)");
+        auto factored = std::make_shared<const FactoredTable>(doc, std::move(axes), image);
+        return Table(std::move(doc), std::move(factored), path);
+    }
+
     json meta_;
     std::vector<Axis> axes_;
     std::vector<std::size_t> strides_;
     std::vector<float> data_;
     std::string path_;
+    std::shared_ptr<const FactoredTable> factored_;
 };
 
 }  // namespace fibertab
