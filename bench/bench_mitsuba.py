@@ -1,6 +1,6 @@
 """Render time of the Mitsuba plugin against Mitsuba's own ``roughconductor`` on the same scene.
 
-    python bench/bench_mitsuba.py [--variants scalar_rgb,llvm_ad_rgb] [--size 48] [--spp 8] [--table FILE]
+    python bench/bench_mitsuba.py [--variants scalar_rgb,llvm_ad_rgb] [--size 48] [--spp 8] [--table FILE] [--factored]
 
 The scene: a sphere lit by a constant environment and one directional light, a path tracer of
 depth 3 (light and BSDF sampling with MIS), the BSDF either ``roughconductor`` (GGX, α = 0.2) or
@@ -8,7 +8,9 @@ depth 3 (light and BSDF sampling with MIS), the BSDF either ``roughconductor`` (
 (tabulated unless --table is given), and a trivial Python BSDF (a constant cosine lobe), the
 floor of what any Python plugin costs. Each render runs twice and the second time counts (the
 first compiles Dr.Jit's kernels in JIT variants, builds the sampler). Prints seconds per render
-and the ratios to roughconductor per variant.
+and the ratios to roughconductor per variant, and the resident memory the fibertab scene added
+(its table, samplers and their Dr.Jit arrays). With --factored, then the factored default and the
+dense 5-D default in llvm_ad_rgb, each in a process of its own.
 """
 
 from __future__ import annotations
@@ -60,11 +62,17 @@ class Trivial(mi.BSDF):
     def to_string(self):
         return "Trivial"
 mi.register_bsdf("trivial_python", lambda props: Trivial(props))
+def rss():  # resident memory now, bytes
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * __import__("os").sysconf("SC_PAGE_SIZE")
 out = {}
 for name, bsdf in (("roughconductor", {"type": "roughconductor", "alpha": 0.2}),
                    ("trivial_python", {"type": "trivial_python"}),
                    ("fibertab", {"type": "fibertab", "filename": path, "height": 0.8,
                                  "diffuse_reflectance": 0.3, "specular_reflectance": 0.6})):
+    if name == "fibertab":
+        import gc; gc.collect()
+        before = rss()
     sc = scene(bsdf)
     times = []
     for k in range(2):
@@ -73,6 +81,8 @@ for name, bsdf in (("roughconductor", {"type": "roughconductor", "alpha": 0.2}),
         mi.Float(0) if sys.argv[1].startswith("scalar") else __import__("drjit").eval(img)
         times.append(time.perf_counter() - t0)
     out[name] = times[-1]
+    if name == "fibertab":
+        out["rss"] = rss() - before  # the table, its samplers and their arrays (and the scene's)
 print(json.dumps(out))
 """
 
@@ -83,27 +93,40 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=48)
     ap.add_argument("--spp", type=int, default=8)
     ap.add_argument("--table", default=None)
+    ap.add_argument("--factored", action="store_true",
+                    help="also the factored default (make_spec(factored=True)) and the dense 5-D default, in llvm_ad_rgb")
     args = ap.parse_args()
     import json
 
     path = args.table
+    tables = []
     if path is None:
-        from fibertab.io.exrio import write_table
+        from fibertab.io.exrio import write_any, write_table
         from fibertab.tabulate import make_spec, tabulate
 
-        path = str(write_table(os.path.join(tempfile.mkdtemp(), "silk.exr"), tabulate(make_spec(height=0.8))))
+        folder = tempfile.mkdtemp()
+        path = str(write_table(os.path.join(folder, "silk.exr"), tabulate(make_spec(height=0.8))))
+        if args.factored:
+            tables = [("the factored default (5-D)", str(write_any(os.path.join(folder, "silk-factored.exr"),
+                                                                     tabulate(make_spec(factored=True))))),
+                      ("the dense default (5-D)", str(write_table(os.path.join(folder, "silk-5d.exr"),
+                                                                  tabulate(make_spec()))))]
     print(f"bench_mitsuba on {platform.processor() or platform.machine()}: sphere {args.size}x{args.size}, "
           f"{args.spp} spp, path depth 3, table {path}")
-    for variant in args.variants.split(","):
-        proc = subprocess.run([sys.executable, "-c", CHILD, variant, str(args.size), str(args.spp), path],
+    runs = [(v, path, None) for v in args.variants.split(",")]
+    runs += [("llvm_ad_rgb", p, label) for label, p in tables]
+    for variant, table, label in runs:
+        proc = subprocess.run([sys.executable, "-c", CHILD, variant, str(args.size), str(args.spp), table],
                               capture_output=True, text=True, timeout=3600)
+        name = variant if label is None else f"{variant}, {label}"
         if proc.returncode != 0:
-            print(f"  {variant}: failed: {proc.stderr.strip().splitlines()[-1] if proc.stderr else proc.returncode}")
+            print(f"  {name}: failed: {proc.stderr.strip().splitlines()[-1] if proc.stderr else proc.returncode}")
             continue
         t = json.loads(proc.stdout.strip().splitlines()[-1])
         r = t["roughconductor"]
-        print(f"  {variant}: roughconductor {r:.3f} s, fibertab {t['fibertab']:.3f} s: {t['fibertab'] / r:.1f}x; "
-              f"a trivial Python BSDF {t['trivial_python']:.3f} s: {t['trivial_python'] / r:.1f}x")
+        print(f"  {name}: roughconductor {r:.3f} s, fibertab {t['fibertab']:.3f} s: {t['fibertab'] / r:.1f}x; "
+              f"a trivial Python BSDF {t['trivial_python']:.3f} s: {t['trivial_python'] / r:.1f}x; "
+              f"resident memory of the fibertab scene {t['rss'] / 2**20:.0f} MiB")
 
 
 if __name__ == "__main__":

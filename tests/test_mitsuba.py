@@ -382,8 +382,8 @@ import drjit as dr
 import fibertab.loaders.mitsuba_plugin as plugin
 plugin.register()
 from mitsuba.chi2 import ChiSquareTest, BSDFAdapter, SphericalDomain
-from fibertab.loaders.table import load
 path = sys.argv[1]
+ires = int(sys.argv[2]) if len(sys.argv) > 2 else 4
 res = {}
 def wi_of(deg):
     a = np.radians(deg)
@@ -397,7 +397,7 @@ for mat, kd, ks in [("specular", 0.0, 1.0), ("diffuse", 1.0, 0.0), ("mixed", 0.5
                 ctx = mi.BSDFContext(mi.TransportMode.Importance if mode == "importance" else mi.TransportMode.Radiance)
                 sf, pf = BSDFAdapter("fibertab", d, wi=wi_of(inc), ctx=ctx)
                 chi = ChiSquareTest(domain=SphericalDomain(), sample_func=sf, pdf_func=pf, sample_dim=3,
-                                    sample_count=1000000, res=101, ires=4)
+                                    sample_count=1000000, res=101, ires=ires)
                 ok = chi.run(quiet=True)
                 res[f"{mat} {inc}deg rot{rot:g} {mode}"] = [bool(ok), float(chi.p_value)]
 # the JIT pdf and sampler against the Python loader's, and one upload shared by two instances
@@ -413,34 +413,109 @@ b2 = mi.load_dict({"type": "fibertab", "filename": path, "height": 0.7, "diffuse
 si = dr.zeros(mi.SurfaceInteraction3f, n)
 si.wi = mi.Vector3f(*V.T)
 si.sh_frame = mi.Frame3f(mi.Vector3f(0, 0, 1))
-table = load(path)
+table = plugin.load_table(path)  # the plugin's own table (a factored one samples on FACTORED_SAMPLING_GRID)
 got = np.array(b1.pdf(mi.BSDFContext(), si, mi.Vector3f(*L.T)))
 want = table.pdf(V, L, 0.3, 0.6, 0.7)
 res["pdf_err"] = float(np.abs(got - want).max() / want.max())
+ev = np.array(b1.eval(mi.BSDFContext(), si, mi.Vector3f(*L.T)))
+ev = ev[:, 0] if ev.shape[0] == n else ev[0]
+ds = table.eval(L, V, 0.7)
+res["eval_err"] = float(np.abs(ev - (0.3 * ds[:, 0] / np.pi + 0.6 * ds[:, 1])).max() / ev.max())
 print(json.dumps({"res": res, "shared": b1.j is b2.j}))
 """
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(_libllvm() is None, reason="Dr.Jit's llvm variants need libLLVM 19 (apt-get install -y libllvm19)")
-def test_chi_square_of_the_sampling(small_table_path, tmp_path):
+@pytest.mark.parametrize("kind", ["dense", "factored"])
+def test_chi_square_of_the_sampling(kind, small_table_path, factored_path, tmp_path):
     """Mitsuba's own χ² test (mitsuba.chi2 with BSDFAdapter, 10^6 samples): sample() draws what
     pdf() says, for specular-only, diffuse-only and mixed materials at normal, oblique and
     grazing incidence, with the tangent along s and turned 30° off it, in both transport modes.
-    It needs a JIT variant (llvm_ad_rgb), run in a child process as above; the JIT pdf is the
-    Python loader's, and two instances share one upload."""
+    It needs a JIT variant (llvm_ad_rgb), run in a child process as above; the JIT pdf and eval
+    are the Python loader's, and two instances share one upload. A factored table (its lookup
+    from the factors, its sampler on the plugin's sampling grid) at an integration resolution of
+    16 (ires) per bin."""
     env = dict(os.environ, DRJIT_LIBLLVM_PATH=_libllvm())
+    path, ires = (small_table_path, 4) if kind == "dense" else (factored_path, 16)
     # in a folder of its own: mitsuba.chi2 dumps chi2_data.py into the working folder when a case fails
-    proc = subprocess.run([sys.executable, "-c", CHI2, str(small_table_path)], capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, "-c", CHI2, str(path), str(ires)], capture_output=True, text=True,
                           timeout=900, env=env, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     res = out["res"]
     pdf_err = res.pop("pdf_err")
+    eval_err = res.pop("eval_err")
     failed = {k: v[1] for k, v in res.items() if not (v[0] and v[1] > 0.01)}
     assert len(res) == 36 and not failed, f"χ² rejected (p-values): {failed}"
-    assert pdf_err < 1e-4
+    assert pdf_err < 1e-4 and eval_err < 1e-5
     assert out["shared"]
+
+
+# --- factored tables (docs/FORMAT.md §13) ------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def factored_path(tmp_path_factory):
+    from fibertab.io.exrio import write_factored
+    from fibertab.tabulate.factored import make_factored_spec, tabulate_reference
+
+    return write_factored(tmp_path_factory.mktemp("mif") / "factored.exr",
+                          tabulate_reference(make_factored_spec("hast2006", phi_l=8, phi_e=10, heights=3, r_samples=6)))
+
+
+@pytest.fixture(scope="module")
+def factored_brdf_path(tmp_path_factory):
+    from fibertab.io.exrio import write_factored
+    from fibertab.tabulate.factored import make_factored_spec, tabulate_reference
+
+    spec = make_factored_spec("hast2006", {"exponent": 4.0}, phi_l=7, phi_e=9, heights=3, r_samples=5, quantity="brdf")
+    return write_factored(tmp_path_factory.mktemp("mif") / "factored-brdf.exr", tabulate_reference(spec))
+
+
+@pytest.mark.parametrize("which", ["intensity", "brdf", "brdf conserve_energy"])
+def test_factored_eval_matches_the_python_loader(scalar, factored_path, factored_brdf_path, rng, which):
+    """A factored file shades as the Python FactoredTable says, in both transport modes (the
+    adjoint's N·L clamped as FactoredTable.clamped_cos_light clamps it), with conserve_energy too."""
+    path = factored_path if which == "intensity" else factored_brdf_path
+    conserve = "conserve" in which
+    table = load(path)
+    table.sampling_grid = scalar.FACTORED_SAMPLING_GRID  # the plugin's grid (its albedo bounds the energy)
+    if conserve:
+        table = table.energy_conserving()
+        assert table.energy is not None  # n = 4: the bound scales some lookups
+    bsdf = mi.load_dict({"type": "fibertab", "filename": str(path), "height": 0.7, "conserve_energy": conserve,
+                         "diffuse_reflectance": {"type": "rgb", "value": KD}, "specular_reflectance": KS})
+    assert scalar.load_table(path, conserve).kind == "factored"
+    L, V = _upper(rng, 60), _upper(rng, 60)
+    ds = table.intensities(L, V, 0.7)
+    want = np.array(KD) * ds[:, :1] / np.pi + KS * ds[:, 1:2]
+    got = np.array([list(bsdf.eval(mi.BSDFContext(), _si(v), mi.Vector3f(*l))) for l, v in zip(L, V)])
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-7)
+    ctx_imp = mi.BSDFContext(mi.TransportMode.Importance)
+    adj = np.array([list(bsdf.eval(ctx_imp, _si(l), mi.Vector3f(*v))) for l, v in zip(L, V)])
+    np.testing.assert_allclose(adj, want * (V[:, 2] / table.clamped_cos_light(L))[:, None], rtol=1e-5, atol=1e-7)
+
+
+def test_factored_sampling_is_consistent(scalar, factored_path, rng):
+    """sample() and pdf() of a factored table agree, the weight is eval/pdf, and the pdf is the
+    Python loader's on the plugin's sampling grid."""
+    table = load(factored_path)
+    table.sampling_grid = scalar.FACTORED_SAMPLING_GRID
+    bsdf = mi.load_dict({"type": "fibertab", "filename": str(factored_path), "height": 0.5,
+                         "diffuse_reflectance": 0.3, "specular_reflectance": 0.7})
+    ctx = mi.BSDFContext()
+    wi = np.array([0.3, 0.2, 0.93]) / np.linalg.norm([0.3, 0.2, 0.93])
+    si = _si(wi)
+    lobe = 0
+    for a, b, c in rng.random((60, 3)):
+        bs, w = bsdf.sample(ctx, si, float(a), mi.Point2f(b, c))
+        assert bs.wo[2] > 0 and bs.pdf > 0
+        value, pdf = bsdf.eval_pdf(ctx, si, bs.wo)
+        assert pdf == pytest.approx(bs.pdf, rel=1e-5) and w[0] == pytest.approx(value[0] / pdf, rel=1e-5)
+        want = table.pdf(wi[None], np.array([list(bs.wo)]), 0.3, 0.7, 0.5)[0]
+        assert pdf == pytest.approx(want, rel=1e-4)
+        lobe += int(bs.sampled_component) == 1
+    assert lobe > 10  # the tabulated lobe is sampled, not only the cosine
 
 
 def test_white_furnace_with_conserve_energy(scalar, small_table_path, rng):

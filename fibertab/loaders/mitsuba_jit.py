@@ -216,4 +216,167 @@ class JitTable:
         return dr.select(use, w_lobe, w_cos), use
 
 
-__all__ = ["JitTable"]
+
+
+
+class FactoredJitTable(JitTable):
+    """A factored table (docs/FORMAT.md §13) in Dr.Jit arrays: its lookup from D and Ĝ by the
+    axes' closed-form index maps (no search), exactly as
+    :meth:`FactoredTable.eval_angles <fibertab.loaders.factored.FactoredTable.eval_angles>`; the
+    albedo and the lobe sampler are :class:`JitTable`'s on the table's
+    :meth:`~fibertab.loaders.factored.FactoredTable.sampling_table`, the grid that the Python
+    loader samples on too (uploaded when first sampled)."""
+
+    def __init__(self, mi: Any, dr: Any, table: Any) -> None:
+        from fibertab.axes import warp
+
+        self.mi, self.dr, self.table = mi, dr, table
+        self.values = mi.Float(np.ascontiguousarray(table.values, dtype=np.float32).reshape(-1))
+        dims = table.values.shape
+        self.dims = dims[:-1]
+        self.planes = dims[-1]
+        self.vstrides = [int(s) for s in np.cumprod((1,) + dims[:0:-1])[::-1]][:-1]
+        self.maps = []
+        for a in table.axes:  # (φ_L, φ_E[, H], r): the warp's name, w(s_0) and (n − 1)/(w(s_{n−1}) − w(s_0))
+            w0, w1 = (float(v) for v in warp(a.sampling, np.array([a.samples[0], a.samples[-1]])))
+            self.maps.append((a.sampling, w0, (a.count - 1) / (w1 - w0), a.count))
+        self.r_last = float(table.r_axis.samples[-1])
+        pa = table.axis("phi_l").samples
+        self.phi_l_ends = (float(pa[0]), float(pa[-1]))
+        self.energy = None
+        if table.energy is not None:
+            rad_axes, s_rad, imp_axes, s_imp = table.energy
+            self.energy = [([self._axis(s) for s in rad_axes], self._grid(s_rad)),
+                           ([self._axis(s) for s in imp_axes], self._grid(s_imp))]
+        self.samplers: dict[str, dict[str, Any]] = {}
+        self._grid_table: Any = None
+        self._s: Any = None
+
+    def _grid(self, scale: np.ndarray) -> tuple[Any, Any, list[int]]:
+        flat = np.ascontiguousarray(scale, dtype=np.float32).reshape(-1, 2)
+        dims = scale.shape[:-1]
+        return (self.mi.Float(np.ascontiguousarray(flat[:, 0])), self.mi.Float(np.ascontiguousarray(flat[:, 1])),
+                [int(s) for s in np.cumprod((1,) + dims[:0:-1])[::-1]])
+
+    # the dense grid the sampler works on, and its specular channel (JitTable._g gathers from s)
+    @property
+    def grid(self) -> Any:
+        if self._grid_table is None:
+            self._grid_table = self.table.sampling_table()
+        return self._grid_table
+
+    @property
+    def s(self) -> Any:  # type: ignore[override]
+        if self._s is None:
+            flat = np.ascontiguousarray(self.grid.data, dtype=np.float32).reshape(-1, 2)
+            self._s = self.mi.Float(np.ascontiguousarray(flat[:, 1]))
+        return self._s
+
+    def sampler(self, mode: str) -> dict[str, Any]:
+        if mode not in self.samplers:
+            from fibertab.loaders.shading import INV_PI, raw_albedo
+
+            mi = self.mi
+            ls = self.grid.sampler(mode)
+            raw = raw_albedo(self.grid, mode).reshape(-1, 2)
+            f32 = np.float32
+            self.samplers[mode] = {
+                "cdf": mi.Float(ls.cdf.ravel()), "total": mi.Float(ls.total.astype(f32)),
+                "a_d": mi.Float((raw[:, 0] * INV_PI).astype(f32)), "a_s": mi.Float(raw[:, 1].astype(f32)),
+                "outer": [self._axis(s) for s in ls.outer_samples], "strides": ls.outer_strides,
+                "data_strides": ls.data_strides, "inner_strides": ls.inner_strides,
+                "nodes_a": mi.Float(ls.nodes_a.astype(f32)), "nodes_b": mi.Float(ls.nodes_b.astype(f32)),
+                "sin_a": mi.Float(ls.sin_a.astype(f32)),
+                "sample_a": mi.UInt32(ls.sample_a.astype(np.uint32)), "sample_b": mi.UInt32(ls.sample_b.astype(np.uint32)),
+                "factor_a": mi.Float(ls.factor_a.astype(f32)), "factor_b": mi.Float(ls.factor_b.astype(f32)),
+                "na": ls.cells[0], "nb": ls.cells[1],
+            }
+        return self.samplers[mode]
+
+    def _index(self, k: int, x: Any) -> Any:
+        dr = self.dr
+        sampling, w0, scale, n = self.maps[k]
+        if sampling == "chebyshev":
+            w = dr.acos(dr.clip(x * (-2.0 / math.pi), -1.0, 1.0))
+        elif sampling == "sqrt_nodes":
+            w = dr.sqrt(dr.maximum(x, 0.0))
+        else:
+            w = x
+        return dr.clip((w - w0) * scale, 0.0, float(n - 1))
+
+    def _slot(self, u: Any, n: int) -> tuple[Any, Any]:
+        dr, mi = self.dr, self.mi
+        i = mi.UInt32(dr.minimum(dr.floor(u), float(n - 2)))
+        return i, u - mi.Float(i)
+
+    def _scale(self, which: int, coords: list[Any]) -> tuple[Any, Any]:
+        # the energy bound's scales at the point (multilinear on their grid, as the Python loader)
+        dr, mi = self.dr, self.mi
+        axes, (s_d, s_s, strides) = self.energy[which]
+        located = [self.locate(a, x) for a, x in zip(axes, coords)]
+        d = mi.Float(0.0)
+        s = mi.Float(0.0)
+        for corner in range(1 << len(located)):
+            w = mi.Float(1.0)
+            idx = mi.UInt32(0)
+            for k, (i, t) in enumerate(located):
+                up = (corner >> k) & 1
+                w = w * (t if up else 1.0 - t)
+                idx = idx + (i + up) * strides[k]
+            d += w * dr.gather(mi.Float, s_d, idx)
+            s += w * dr.gather(mi.Float, s_s, idx)
+        return d, s
+
+    def lookup(self, coords: list[Any], active: Any) -> tuple[Any, Any]:
+        dr, mi = self.dr, self.mi
+        tl, pl, tv, pe = coords[:4]
+        hh = coords[4:5]
+        cells = [self._slot(self._index(k, x), self.maps[k][3]) for k, x in enumerate([pl, pe] + hh)]
+        rho_l = dr.maximum(dr.cos(tl), 0.0)
+        rho_v = dr.maximum(dr.cos(tv), 0.0)
+        c = dr.cos(tl + tv)
+        lit = c > 0.0
+        r = dr.select(lit, 2.0 * rho_l * rho_v / dr.select(lit, c, 1.0), 0.0)
+        r = dr.select(dr.isfinite(r), r, self.r_last)
+        n_r = self.planes - 1
+        j, tr = self._slot(self._index(len(self.maps) - 1, r), n_r)
+        n = dr.width(tl)
+        d = dr.zeros(mi.Float, n)
+        g = dr.zeros(mi.Float, n)
+        for corner in range(1 << len(cells)):
+            w = mi.Float(1.0)
+            o = dr.zeros(mi.UInt32, n)
+            for k, (i, t) in enumerate(cells):
+                up = (corner >> k) & 1
+                w = w * (t if up else 1.0 - t)
+                o = o + (i + up) * self.vstrides[k]
+            d += w * dr.gather(mi.Float, self.values, o, active)
+            g += w * ((1.0 - tr) * dr.gather(mi.Float, self.values, o + 1 + j, active)
+                      + tr * dr.gather(mi.Float, self.values, o + 2 + j, active))
+        t = self.table
+        i_d = rho_l * d if t.power_d == 1.0 else dr.power(rho_l, t.power_d) * d
+        cn = dr.select(lit, dr.exp(t.exponent * dr.log(dr.select(lit, c, 1.0))), 0.0)
+        if t.power_s:
+            cn = cn * dr.power(rho_l, t.power_s)
+        i_s = cn * g / dr.sqrt(1.0 + t.kappa * r)
+        if self.energy is not None:
+            rd, rs = self._scale(0, [tv, pe] + hh)
+            id_, is_ = self._scale(1, [tl, pl] + hh)
+            i_d = i_d * dr.minimum(rd, id_)
+            i_s = i_s * dr.minimum(rs, is_)
+        if t.quantity == "brdf":
+            from fibertab.loaders.factored import BRDF_THETA_EDGE
+
+            a0, a1 = self.phi_l_ends
+            n_dot_l = dr.cos(dr.clip(tl, -BRDF_THETA_EDGE, BRDF_THETA_EDGE)) * dr.cos(dr.clip(pl, a0, a1))
+            i_d, i_s = i_d / n_dot_l, i_s / n_dot_l
+        return i_d, i_s
+
+
+def jit_table(mi: Any, dr: Any, table: Any) -> JitTable:
+    """The Dr.Jit arrays of ``table``, dense or factored."""
+    if getattr(table, "kind", "dense") == "factored":
+        return FactoredJitTable(mi, dr, table)
+    return JitTable(mi, dr, table)
+
+__all__ = ["JitTable", "FactoredJitTable", "jit_table"]

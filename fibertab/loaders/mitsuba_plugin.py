@@ -42,6 +42,15 @@ and ``ctx.component``: 0 = the diffuse (``DiffuseReflection``), 1 = the specular
 (``GlossyReflection``). ``sample`` draws wo by one-sample MIS of the tabulated specular lobe and
 the cosine distribution (:mod:`fibertab.loaders.shading`), ``pdf`` is that mixture's exact density.
 
+Factored tables (docs/FORMAT.md §13) shade the same way: in JIT variants their lookup runs
+from the factors D and Ĝ by the axes' closed-form index maps
+(:class:`~fibertab.loaders.mitsuba_jit.FactoredJitTable`), and they are importance-sampled by
+the same machinery as dense tables on the dense grid that
+:meth:`FactoredTable.sampling_table <fibertab.loaders.factored.FactoredTable.sampling_table>`
+fills from the factors, of :data:`FACTORED_SAMPLING_GRID` counts (so that a factored default
+table's scene holds tens of MB, not the dense default's 0.8 GB; ``conserve_energy`` bounds the
+albedo on that grid too).
+
 JIT variants run the lookup and the sampler with Dr.Jit gathers (bench/bench_mitsuba.py: about
 5x the time of ``roughconductor``); scalar variants call the Python loader's one-point paths
 (:meth:`~fibertab.loaders.table.Table.lookup`, :meth:`~fibertab.loaders.table.Table.pdf_one`,
@@ -62,6 +71,10 @@ from fibertab.errors import FibertabError, ParameterError
 from fibertab.models.base import SQRT3
 
 PLUGIN = "fibertab"
+#: the dense grid (θ_L, φ_L, θ_V, φ_E counts, and the table's heights up to 23) on which the plugin
+#: samples a factored table (FactoredTable.sampling_grid): its samplers for both transport modes
+#: and the grid take about 30 MB for a 5-D table, where the dense default's axes would take 0.5 GB
+FACTORED_SAMPLING_GRID = (12, 16, 12, 16)
 DEFAULT_DIFFUSE = 0.5
 DEFAULT_SPECULAR = 0.5
 TANGENTS = ("dpdu", "dpdv")
@@ -104,10 +117,24 @@ def load_table(path: str | os.PathLike[str], conserve_energy: bool = False) -> A
     table = _tables.get(key)
     if table is None:
         table = load(p)
+        if table.kind == "factored":  # sample on a grid whose sampler fits FACTORED_SAMPLING_MB
+            table.sampling_grid = FACTORED_SAMPLING_GRID
         if conserve_energy:
             table = table.energy_conserving()
         _tables[key] = table
     return table
+
+
+def light_clamp(table: Any) -> list[tuple[float, float]]:
+    """The ranges a lookup clamps θ_L and φ_L to (what N·L is taken at in importance transport,
+    as :meth:`~fibertab.loaders.table.Table.clamped_cos_light`): a dense table's θ_L and φ_L axes'
+    outermost samples; a factored table's |θ_L| ≤ π/2 − 0.001 and its φ_L axis (docs/FORMAT.md §13.1)."""
+    if getattr(table, "kind", "dense") == "factored":
+        from fibertab.loaders.factored import BRDF_THETA_EDGE
+
+        pa = table.axis("phi_l").samples
+        return [(-BRDF_THETA_EDGE, BRDF_THETA_EDGE), (float(pa[0]), float(pa[-1]))]
+    return [(float(a.samples[0]), float(a.samples[-1])) for a in table.axes[:2]]
 
 
 def tables_in_memory() -> int:
@@ -194,8 +221,7 @@ def _make_class(mi: Any) -> type:
 
             self.sampling = check_strategy(str(props.get("sampling", "mis")))
             self.brdf = self.table.quantity == "brdf"
-            ends = [(float(a.samples[0]), float(a.samples[-1])) for a in self.table.axes[:2]]
-            self.l_ends = ends
+            self.l_ends = light_clamp(self.table)
             if jit:
                 self._upload()
             self.m_components = [diffuse_flags, glossy_flags]
@@ -251,9 +277,9 @@ def _make_class(mi: Any) -> type:
             key = mi.variant()
             per_table = _uploads.setdefault(self.table, {})
             if key not in per_table:
-                from fibertab.loaders.mitsuba_jit import JitTable
+                from fibertab.loaders.mitsuba_jit import jit_table
 
-                per_table[key] = JitTable(mi, dr, self.table)
+                per_table[key] = jit_table(mi, dr, self.table)
             self.j = per_table[key]
 
         # --- values ------------------------------------------------------------------------
@@ -372,5 +398,6 @@ def variant_is_scalar(variant: str) -> bool:
     return variant.startswith("scalar")
 
 
-__all__ = ["register", "bsdf_class", "load_table", "resolve", "tables_in_memory", "PLUGIN", "TANGENTS",
+__all__ = ["register", "bsdf_class", "load_table", "resolve", "tables_in_memory", "light_clamp", "PLUGIN",
+           "FACTORED_SAMPLING_GRID", "TANGENTS",
            "variant_is_scalar"]
