@@ -9,7 +9,8 @@ depth 3 (light and BSDF sampling with MIS), the BSDF either ``roughconductor`` (
 floor of what any Python plugin costs. Each render runs twice and the second time counts (the
 first compiles Dr.Jit's kernels in JIT variants, builds the sampler). Prints seconds per render
 and the ratios to roughconductor per variant, and the resident memory the fibertab scene added
-(its table, samplers and their Dr.Jit arrays). With --factored, then the factored default and the
+(its table, samplers and their Dr.Jit arrays, and the scene's kernels) and what one more table
+(a copy of the file, in a second scene) adds. With --factored, then the factored default and the
 dense 5-D default in llvm_ad_rgb, each in a process of its own.
 """
 
@@ -82,7 +83,18 @@ for name, bsdf in (("roughconductor", {"type": "roughconductor", "alpha": 0.2}),
         times.append(time.perf_counter() - t0)
     out[name] = times[-1]
     if name == "fibertab":
-        out["rss"] = rss() - before  # the table, its samplers and their arrays (and the scene's)
+        out["rss"] = rss() - before  # the table, its samplers and their arrays, and the scene's kernels
+# one more table (a copy of the file: a table of its own) in a scene of its own, the kernels compiled
+import shutil, tempfile, os
+copy = os.path.join(tempfile.mkdtemp(), "copy.exr")
+shutil.copy(path, copy)
+before = rss()
+sc2 = scene({"type": "fibertab", "filename": copy, "height": 0.8, "diffuse_reflectance": 0.3,
+             "specular_reflectance": 0.6})
+for k in range(2):
+    img = mi.render(sc2, seed=k)
+    mi.Float(0) if sys.argv[1].startswith("scalar") else __import__("drjit").eval(img)
+out["rss_table"] = rss() - before
 print(json.dumps(out))
 """
 
@@ -126,7 +138,8 @@ def main() -> None:
         r = t["roughconductor"]
         print(f"  {name}: roughconductor {r:.3f} s, fibertab {t['fibertab']:.3f} s: {t['fibertab'] / r:.1f}x; "
               f"a trivial Python BSDF {t['trivial_python']:.3f} s: {t['trivial_python'] / r:.1f}x; "
-              f"resident memory of the fibertab scene {t['rss'] / 2**20:.0f} MiB")
+              f"resident memory: the fibertab scene {t['rss'] / 2**20:.0f} MiB, one more table "
+              f"{t['rss_table'] / 2**20:.0f} MiB")
 
 
 if __name__ == "__main__":
