@@ -72,9 +72,12 @@ from fibertab.models.base import SQRT3
 
 PLUGIN = "fibertab"
 #: the dense grid (θ_L, φ_L, θ_V, φ_E counts, and the table's heights up to 23) on which the plugin
-#: samples a factored table (FactoredTable.sampling_grid): its samplers for both transport modes
-#: and the grid take about 30 MB for a 5-D table, where the dense default's axes would take 0.5 GB
-FACTORED_SAMPLING_GRID = (12, 16, 12, 16)
+#: samples a factored table (FactoredTable.sampling_grid): the grid and the samplers of both
+#: transport modes, with their Dr.Jit copies, take about 40 MB for a 5-D table (the dense default's
+#: axes: 0.5 GB). θ matters most to the lobe: at n = 20 this grid's sampling has 1.75x the pixel
+#: variance of the dense default's axes (and 1/140 of cosine sampling's)
+FACTORED_SAMPLING_GRID = (20, 12, 20, 12)
+FACTORED_SAMPLING_GRID = (20, 12, 20, 12)
 DEFAULT_DIFFUSE = 0.5
 DEFAULT_SPECULAR = 0.5
 TANGENTS = ("dpdu", "dpdv")
