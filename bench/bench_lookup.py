@@ -16,7 +16,9 @@ and a fibre tangent per pixel, the height from a procedural topology map) from t
 table (``make_spec()``) and the factored default (``make_spec(factored=True)``), against a plain
 Blinn–Phong pass of the same geometry in the same GL context (moderngl, EGL), and prints the
 textures' GPU memory. The factored table is timed through the include as it ships (the kind a
-uniform, both paths compiled) and compiled for its kind alone (``expand_includes(fs, "factored")``).
+uniform, both paths compiled), compiled for its kind alone (``expand_includes(fs, "factored")``)
+and compiled for the table (``expand_includes(fs, table)``: also its warps, powers and quantity
+as constants). The programs are timed in turn, round after round, the best round counting.
 Then the factored lookups against the Python loader at 20 000 random angles, and the bound of
 8-bit filter weights (:func:`fibertab.loaders.gl.filter_error_bound`).
 """
@@ -24,6 +26,7 @@ Then the factored lookups against the Python loader at 20 000 random angles, and
 from __future__ import annotations
 
 import argparse
+import math
 import platform
 import time
 from typing import Any, Callable
@@ -164,24 +167,32 @@ def bench_shade(repeat: int) -> None:
     fbo.use()
     light = tuple(np.array([0.5, 0.6, 0.62]) / np.linalg.norm([0.5, 0.6, 0.62]))
 
-    def timed(fs: str, gpu: Any = None) -> float:
+    def program(fs: str, gpu: Any = None) -> tuple[Any, Any, Any]:
         prog = ctx.program(vertex_shader=SHADE_VS, fragment_shader=fs)
         vao = ctx.vertex_array(prog, [(quad, "2f", "pos")])
-        if gpu is not None:
-            gpu.bind(prog)
         for k, v in {"size": size, "light": light, "kd": (0.6, 0.2, 0.2), "ks": (0.3, 0.3, 0.3)}.items():
             prog[k].value = v
+        return prog, vao, gpu
 
-        def run() -> None:
-            for _ in range(5):
-                vao.render(moderngl.TRIANGLE_STRIP)
-            ctx.finish()
-
-        run()
-        t = best(run, repeat) / 5
-        vao.release()
-        prog.release()
-        return t
+    def timed(runs: dict[str, tuple[Any, Any, Any]], rounds: int) -> dict[str, float]:
+        """Seconds per pass, the best of ``rounds`` rounds that time every program in turn (so that
+        a busy spell of the shared CPU hits them alike)."""
+        out = {k: math.inf for k in runs}
+        for prog, vao, gpu in runs.values():  # warm up: compile, upload
+            if gpu is not None:
+                gpu.bind(prog)
+            vao.render(moderngl.TRIANGLE_STRIP)
+        ctx.finish()
+        for _ in range(rounds):
+            for name, (prog, vao, gpu) in runs.items():
+                if gpu is not None:
+                    gpu.bind(prog)
+                t0 = time.perf_counter()
+                for _ in range(4):
+                    vao.render(moderngl.TRIANGLE_STRIP)
+                ctx.finish()
+                out[name] = min(out[name], (time.perf_counter() - t0) / 4)
+        return out
 
     t0 = time.perf_counter()
     dense = from_tabulated(tabulate(make_spec()))
@@ -191,19 +202,22 @@ def bench_shade(repeat: int) -> None:
     t_fac = time.perf_counter() - t0
     print(f"  tables: dense default {'x'.join(map(str, dense.shape))} tabulated in {t_dense:.1f} s, "
           f"factored default {'x'.join(str(a.count) for a in factored.axes)} in {t_fac:.1f} s")
-    blinn = timed(SHADE_BLINN)
-    rows = [("plain Blinn-Phong", blinn, 0)]
     g_dense = gl.upload(ctx, dense)
-    rows.append(("ft_shade_world, dense default", timed(gl.expand_includes(SHADE_FT), g_dense), g_dense.nbytes))
-    g_dense.release()
-    del dense
     g_fac = gl.upload(ctx, factored)
-    rows.append(("ft_shade_world, factored default", timed(gl.expand_includes(SHADE_FT), g_fac), g_fac.nbytes))
-    rows.append(("  the same, compiled for the factored kind", timed(gl.expand_includes(SHADE_FT, "factored"), g_fac),
-                 g_fac.nbytes))
-    for name, t, nbytes in rows:
+    runs = {"plain Blinn-Phong": program(SHADE_BLINN),
+            "ft_shade_world, dense default": program(gl.expand_includes(SHADE_FT), g_dense),
+            "ft_shade_world, factored default": program(gl.expand_includes(SHADE_FT), g_fac),
+            "  compiled for the factored kind": program(gl.expand_includes(SHADE_FT, "factored"), g_fac),
+            "  compiled for this table": program(gl.expand_includes(SHADE_FT, factored), g_fac)}
+    memory = {"ft_shade_world, dense default": g_dense.nbytes}
+    times = timed(runs, 3 * repeat)
+    blinn = times["plain Blinn-Phong"]
+    for name, t in times.items():
+        nbytes = memory.get(name, g_fac.nbytes if "factored" in name or "table" in name else 0)
         mem = f"{nbytes / 1e6:8.2f} MB" if nbytes else " " * 11
         print(f"  {name:<44} {t * 1e3:8.2f} ms/pass {t / blinn:6.2f}x Blinn-Phong   GPU memory {mem}")
+    g_dense.release()
+    del dense
     # the lookups against the Python loader
     err, bound = factored_gl_error(ctx, factored, g_fac)
     print(f"  factored lookups, GLSL against the Python loader at 20000 random angles: max |difference| "

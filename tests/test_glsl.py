@@ -340,7 +340,10 @@ def test_one_program_shades_with_either_kind(ctx, factored_tables, table):
 
 def test_kind_defines_and_refusals(ctx, factored_tables):
     assert gl.glsl_source("factored").startswith("#define FT_FACTORED 1\n")
-    assert gl.glsl_source(factored_tables["4-D"]).startswith("#define FT_FACTORED 1\n")
+    fixed = gl.glsl_source(factored_tables["4-D"])  # a table: its warps, powers and quantity too
+    assert fixed.startswith("#define FT_FACTORED 1\n#define FT_WARPS int[4](1, 1, 0, 2)\n")
+    assert "#define FT_POW_D 1.0\n#define FT_POW_S 0.0\n#define FT_BRDF 0\n" in fixed
+    assert "#define FT_BRDF 1\n" in gl.glsl_source(gl.upload(ctx, factored_tables["5-D brdf"]))
     assert gl.glsl_source("dense").startswith("#define FT_FACTORED 0\n")
     assert not gl.glsl_source().startswith("#define")
     with pytest.raises(ValueError, match="unknown table kind"):

@@ -81,14 +81,27 @@ def _kind_define(kind: Any) -> str:
     name = getattr(kind, "kind", kind)  # a table, or its kind's name
     if name not in KINDS:
         raise ParameterError(f"unknown table kind {name!r}; choose one of: {', '.join(KINDS)}")
-    return f"#define FT_FACTORED {int(name == 'factored')}\n"
+    text = f"#define FT_FACTORED {int(name == 'factored')}\n"
+    table = getattr(kind, "table", kind)  # a GLFactoredTable's table, or the table itself
+    if name == "factored" and not isinstance(table, str):
+        from fibertab.axes import HEIGHT_AXIS
+
+        by_name = {a.name: a for a in table.axes}
+        warps = [WARP_CODES[by_name[n].sampling] if n in by_name else 0 for n in ("phi_l", "phi_e", HEIGHT_AXIS)]
+        warps.append(WARP_CODES[table.r_axis.sampling])
+        text += (f"#define FT_WARPS int[4]({', '.join(map(str, warps))})\n"
+                 f"#define FT_POW_D {float(table.power_d)!r}\n#define FT_POW_S {float(table.power_s)!r}\n"
+                 f"#define FT_BRDF {int(table.quantity == 'brdf')}\n")
+    return text
 
 
 def glsl_source(kind: Any = None) -> str:
     """The text of ``fibertab.glsl``: paste it after your shader's ``#version`` line.
 
     ``kind`` (``"dense"``, ``"factored"`` or a table) compiles only that kind's path (a
-    ``#define FT_FACTORED`` line first); None (the default) keeps both, chosen at run time."""
+    ``#define FT_FACTORED`` line first); None (the default) keeps both, chosen at run time. A
+    factored table (or its upload) also fixes its axes' warps, its powers a and b and its quantity
+    as constants (a program compiled so shades tables that share them)."""
     return _kind_define(kind) + (resources.files("fibertab.loaders") / "glsl" / INCLUDE).read_text(encoding="utf-8")
 
 

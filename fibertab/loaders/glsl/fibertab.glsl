@@ -54,6 +54,23 @@ uniform vec4 ft_fscale;       // (n - 1) / (w(s_{n-1}) - w(s_0)) per axis (0 for
 uniform ivec4 ft_fcount;      // samples per axis (1 for a missing H axis)
 uniform vec4 ft_fpow;         // a, b, n, kappa of I_d = rho_L^a D, I_s = c^n rho_L^b Ghat / sqrt(1 + kappa r)
 uniform vec2 ft_fphi_l;       // the phi_l axis' outermost samples (a brdf table's N.L')
+// glsl_source(table) of a factored table also fixes what varies least between tables: the warps,
+// the powers a and b, and the quantity (FT_WARPS, FT_POW_D, FT_POW_S, FT_BRDF)
+#ifdef FT_WARPS
+const int ft_kwarp[4] = FT_WARPS;
+#define FT_WARP_OF(a) ft_kwarp[a]
+#else
+#define FT_WARP_OF(a) ft_fwarp[a]
+#endif
+#ifdef FT_POW_D
+#define FT_A FT_POW_D
+#define FT_B FT_POW_S
+#define FT_IS_BRDF (FT_BRDF == 1)
+#else
+#define FT_A ft_fpow.x
+#define FT_B ft_fpow.y
+#define FT_IS_BRDF (ft_brdf == 1)
+#endif
 uniform float ft_fcut;        // I_s is taken as 0 where c <= ft_fcut: there c^n max(Ghat) <= 2^-24 of the specular peak
 
 const float FT_SQRT3 = 1.7320508075688772;
@@ -103,7 +120,7 @@ float ft_warp(int code, float x)
 // The continuous sample index u in [0, n - 1] of x on factored axis a, in closed form.
 float ft_index(int a, float x)
 {
-    return clamp((ft_warp(ft_fwarp[a], x) - ft_fw0[a]) * ft_fscale[a], 0.0, float(ft_fcount[a] - 1));
+    return clamp((ft_warp(FT_WARP_OF(a), x) - ft_fw0[a]) * ft_fscale[a], 0.0, float(ft_fcount[a] - 1));
 }
 
 // A factored table's (diffuse, specular) from the angles' cosines and sines: rho = cos theta,
@@ -117,8 +134,8 @@ vec2 ft_factored(float rho_l, float st_l, float phi_l, float rho_v, float st_v, 
     float d = texture(ft_D, (vec3(ue, ul, uh) + 0.5) / n).r;
     float c = rho_l * rho_v - st_l * st_v;   // cos(theta_l + theta_v)
     float i_d = d;
-    if (ft_fpow.x != 1.0)
-        i_d *= ft_fpow.x == 0.0 ? 1.0 : pow(rho_l, ft_fpow.x);
+    if (FT_A != 1.0)
+        i_d *= FT_A == 0.0 ? 1.0 : pow(rho_l, FT_A);
     else
         i_d *= rho_l;
     float i_s = 0.0;
@@ -137,12 +154,12 @@ vec2 ft_factored(float rho_l, float st_l, float phi_l, float rho_v, float st_v, 
             float g1 = texture(ft_G, vec3(xy, ((k + 1.0) * float(n_r) + ur + 0.5) / depth)).r;
             g = mix(g, g1, uh - k);
         }
-        if (ft_fpow.y != 0.0)
-            g *= pow(rho_l, ft_fpow.y);
+        if (FT_B != 0.0)
+            g *= pow(rho_l, FT_B);
         i_s = pow(c, ft_fpow.z) * g * inversesqrt(1.0 + ft_fpow.w * r);
     }
     vec2 ds = vec2(i_d, i_s);
-    if (ft_brdf == 1) {  // divided by N.L' (theta_l' clamped to pi/2 - 0.001, phi_l' to the axis)
+    if (FT_IS_BRDF) {  // divided by N.L' (theta_l' clamped to pi/2 - 0.001, phi_l' to the axis)
         float rho = max(rho_l, 0.0009999998333333417);
         ds /= rho * cos(clamp(phi_l, ft_fphi_l.x, ft_fphi_l.y));
     }
