@@ -66,7 +66,7 @@ def test_the_diffuse_albedo_at_normal_light_is_the_models(runtime):
 
 def test_three_loaders_give_one_colour(small_table_path, tmp_path, rng):
     """The same directions, k_d and k_s through the Python loader, the GLSL include and the
-    Mitsuba plugin: the same colours (for an intensity and a brdf table)."""
+    Mitsuba plugin: the same colours (for an intensity and a brdf table, dense and factored)."""
     moderngl = pytest.importorskip("moderngl", reason="the gl extra is not installed")
     mi = pytest.importorskip("mitsuba", reason="the mitsuba extra is not installed")
     from fibertab.loaders import gl
@@ -101,7 +101,12 @@ void main()
 }
 """
     vertex = "#version 330 core\nin vec2 pos;\nvoid main() { gl_Position = vec4(pos, 0.0, 1.0); }\n"
-    for path in (small_table_path, brdf_path):
+    from fibertab.io.exrio import write_factored
+    from fibertab.tabulate.factored import make_factored_spec, tabulate_reference
+
+    factored = [write_factored(tmp_path / f"factored-{q}.exr", tabulate_reference(
+        make_factored_spec("hast2006", phi_l=9, phi_e=11, heights=4, r_samples=7, quantity=q))) for q in ("intensity", "brdf")]
+    for path in (small_table_path, brdf_path, *factored):
         table = load(path)
         want = table.shade(L, V, KD, KS, H)
         # GLSL
@@ -138,6 +143,9 @@ void main()
         assert peak > 0.05
         # GLSL: float32 inputs and the driver's asin/atan (test_glsl.py's 1e-3 of the stored peak)
         stored = KD.max() / np.pi * table.peaks[0] + KS.max() * table.peaks[1]
+        if table.kind == "factored" and "llvmpipe" not in ctx.info["GL_RENDERER"]:  # 8-bit filter weights
+            bound = gl.filter_error_bound(table)
+            stored += (KD.max() / np.pi * bound[0] + KS.max() * bound[1]) / 1e-3
         assert np.abs(got_gl - want).max() <= 1e-3 * stored, "GLSL"
         assert np.abs(np.array(got_mi) - want).max() <= 1e-5 * peak, "Mitsuba"
     ctx.release()
