@@ -372,7 +372,15 @@ def test_filter_error_bound_is_what_8_bit_weights_can_move():
     v[..., 0] = np.arange(3)[None, :]
     v[..., 1:] = 3.0 * np.arange(4)[None, None, :]
     t.values = v
+    t.kappa = 0.0
+    t.r_axis = Fake()
+    t.r_axis.samples = np.arange(4.0)
     np.testing.assert_allclose(gl.filter_error_bound(t), [1.0 / 256, 3.0 / 256])
+    t.kappa = 3.0  # the r step between r_j and r_{j+1} reaches I_s at most 1/√(1 + κ r_j) = 1 at r_0 = 0
+    np.testing.assert_allclose(gl.filter_error_bound(t), [1.0 / 256, 3.0 / 256])
+    v[..., 1:] = 0.0
+    v[1, ..., 2] = 2.0  # a φ_L step of 2 at r_1 = 1: used down to r_0 = 0, so not reduced
+    np.testing.assert_allclose(gl.filter_error_bound(t), [1.0 / 256, (2.0 + 2.0) / 256])
     assert FactoredTable  # the real class holds ``values`` of this shape
 
 

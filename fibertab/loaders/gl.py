@@ -24,8 +24,8 @@ Factored tables (docs/FORMAT.md §13) upload as two 3-D textures with hardware (
 filtering: ``ft_D`` (φ_E, φ_L, H) holding D, and ``ft_G`` (φ_E, φ_L, H·n_r + j) holding Ĝ
 (one slab of n_r planes per height; the two heights around H are two fetches and a mix). Each
 axis maps to its texel coordinate in closed form (its sampling's warp, three uniforms), so a
-lookup is 3 filtered fetches and no search; the factored default (64 × 64 × 32 heights, 14 r
-samples) is 7.9 MB. Filtering runs at the GPU's sub-texel weight precision: many GPUs quantise
+lookup is 3 filtered fetches and no search; the factored default (56 × 56 × 32 heights, 14 r
+samples) is 6.0 MB. Filtering runs at the GPU's sub-texel weight precision: many GPUs quantise
 the weights to 8 bits, so a lookup may differ from the Python loader by up to 1/256 of the step
 between neighbouring texels along each filtered axis (:func:`filter_error_bound`); Mesa's
 llvmpipe filters float textures in float32.
@@ -244,14 +244,21 @@ FILTER_BITS = 8
 
 
 def filter_error_bound(table: Any, bits: int = FILTER_BITS) -> NDArray[np.float64]:
-    """The most a factored lookup can move when the GPU quantises its filter weights to ``bits``
-    bits, per stored factor (D, Ĝ): 2^-bits of the largest step between neighbouring texels, summed
-    over the filtered axes (φ_E, φ_L, and H for D; φ_E, φ_L, r for Ĝ), in the factors' own units.
-    The specular's bound is this Ĝ bound times c^n ρ_L^b / √(1 + κ r) ≤ 1."""
+    """The most a factored lookup of (I_d, I_s) can move when the GPU quantises its filter weights
+    to ``bits`` bits: 2^-bits of the largest step between neighbouring texels, summed over the
+    filtered axes (φ_E, φ_L and H for D; φ_E, φ_L and r for Ĝ). A step of Ĝ between r_j and
+    r_{j+1} (or at r_j) reaches I_s times c^n ρ_L^b / √(1 + κ r) ≤ 1/√(1 + κ r_j); ρ_L^a ≤ 1.
+    A brdf lookup divides both by N·L'."""
     v = np.asarray(table.values, dtype=np.float64)
     d, g = v[..., 0], v[..., 1:]
+    r = np.asarray(table.r_axis.samples, dtype=np.float64)
+    # a plane j's Ĝ is used for r in (r_{j-1}, r_{j+1}): at most 1/√(1 + κ r_{j-1}) reaches I_s
+    g = g / np.sqrt(1.0 + table.kappa * np.concatenate([r[:1], r[:-1]]))
     steps_d = sum(float(np.abs(np.diff(d, axis=k)).max()) for k in range(d.ndim) if d.shape[k] > 1)
-    steps_g = sum(float(np.abs(np.diff(g, axis=k)).max()) for k in (0, 1, g.ndim - 1) if g.shape[k] > 1)
+    steps_g = sum(float(np.abs(np.diff(g, axis=k)).max()) for k in (0, 1) if g.shape[k] > 1)
+    if g.shape[-1] > 1:  # along r: the step times the factor at its lower end
+        step = np.abs(np.diff(np.asarray(table.values, dtype=np.float64)[..., 1:], axis=-1))
+        steps_g += float((step / np.sqrt(1.0 + table.kappa * r[:-1])).max())
     return np.array([steps_d, steps_g]) * 2.0 ** -bits
 
 
