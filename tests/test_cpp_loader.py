@@ -177,8 +177,14 @@ def test_refuses_what_the_python_loader_refuses(rid, probe, source, tmp_path):
         assert message == str(info.value)
 
 
-def test_example_program_builds_and_runs(tables, tmp_path):
+def test_example_program_builds_and_runs(tables, factored_files, tmp_path):
     exe = _compile(ROOT / "fibertab" / "loaders" / "cpp" / "example.cpp", tmp_path / "example")
+    proc = subprocess.run([str(exe), str(factored_files["default"]), "25", "40", "-20", "-5", "0.8"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "factored intensity table" in proc.stdout and "r[14:" in proc.stdout, proc.stderr
+    d, s = (float(v) for v in proc.stdout.split("diffuse")[1].replace("specular", "").split())
+    want = fibertab.load(factored_files["default"]).eval_angles(*np.radians([25, 40, -20, -5]), 0.8)
+    np.testing.assert_allclose([d, s], want, rtol=1e-8)
     proc = subprocess.run([str(exe), str(tables["5d"]), "25", "40", "-20", "-5", "0.8"], capture_output=True,
                           text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr

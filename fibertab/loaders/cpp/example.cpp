@@ -15,7 +15,8 @@ int main(int argc, char** argv) {
     }
     try {
         const fibertab::Table table = fibertab::Table::load(argv[1]);
-        std::printf("%s: %s table of %s, axes", argv[1], table.quantity().c_str(), table.model().c_str());
+        std::printf("%s: %s %s table of %s, axes", argv[1], table.kind().c_str(), table.quantity().c_str(),
+                    table.model().c_str());
         for (const fibertab::Axis& a : table.axes())
             std::printf(" %s[%zu: %.6g .. %.6g]", a.name.c_str(), a.count(), a.samples.front(), a.samples.back());
         std::printf("\n");
