@@ -209,6 +209,8 @@ class GLTable:
             tex.filter = (ctx.NEAREST, ctx.NEAREST)
             tex.repeat_x = tex.repeat_y = False
         self.dims = len(dims)
+        self.first = [float(a.samples[0]) for a in table.axes] + [0.0] * (5 - len(dims))
+        self.last = [float(a.samples[-1]) for a in table.axes] + [0.0] * (5 - len(dims))
         self.count = list(dims) + [1] * (5 - len(dims))
         strides = np.cumprod((1,) + dims[:0:-1])[::-1]
         self.stride = [int(s) for s in strides] + [0] * (5 - len(dims))
@@ -227,7 +229,8 @@ class GLTable:
         spare, _ = _spare_units(self.ctx)
         values: dict[str, Any] = {"ft_data": data_unit, "ft_axes": axes_unit, "ft_dims": self.dims,
                                   "ft_width": self.layout.width, "ft_rows": self.layout.rows,
-                                  "ft_count": self.count, "ft_stride": self.stride,
+                                  "ft_count": self.count, "ft_stride": self.stride, "ft_first": self.first,
+                                  "ft_last": self.last,
                                   "ft_brdf": int(self.table.quantity == "brdf"), "ft_kind": 0,
                                   "ft_D": spare, "ft_G": spare}
         _set_uniforms(program, values)

@@ -40,6 +40,8 @@ uniform int ft_stride[5];     // cells between neighbours along each axis
 uniform int ft_width;         // W: texels per row of ft_data
 uniform int ft_rows;          // R: rows per layer of ft_data
 uniform int ft_brdf;          // 1: the table stores f (quantity brdf); 0: I = f (N.L) (intensity)
+uniform float ft_first[5];    // each axis' first and last sample (the clamp)
+uniform float ft_last[5];
 
 #ifdef FT_FACTORED
 const int ft_kind = FT_FACTORED;
@@ -81,23 +83,28 @@ float ft_sample(int a, int i)
     return texelFetch(ft_axes, ivec2(i, a), 0).r;
 }
 
-// Largest i <= n-2 with s[i] <= x (x clamped to [s[0], s[n-1]]), and the weight t of s[i+1].
+// Largest i <= n-2 with s[i] <= x (x clamped to [s[0], s[n-1]]), and the weight t of s[i+1]:
+// the ends come from uniforms and the search keeps the samples it fetched, one fetch a step.
 int ft_locate(int a, float x, out float t)
 {
     int n = ft_count[a];
-    x = clamp(x, ft_sample(a, 0), ft_sample(a, n - 1));
+    float s_lo = ft_first[a];
+    float s_hi = ft_last[a];
+    x = clamp(x, s_lo, s_hi);
     int lo = 0;
     int hi = n - 1;
-    while (hi - lo > 1) {               // binary search: s[lo] <= x, and x < s[hi] or hi == n-1
+    while (hi - lo > 1) {  // binary search: s[lo] <= x, and x < s[hi] or hi == n-1
         int mid = (lo + hi) / 2;
-        if (ft_sample(a, mid) <= x)
+        float s_mid = ft_sample(a, mid);
+        if (s_mid <= x) {
             lo = mid;
-        else
+            s_lo = s_mid;
+        } else {
             hi = mid;
+            s_hi = s_mid;
+        }
     }
-    float s0 = ft_sample(a, lo);
-    float s1 = ft_sample(a, lo + 1);
-    t = (x - s0) / (s1 - s0);
+    t = (x - s_lo) / (s_hi - s_lo);
     return lo;
 }
 
