@@ -21,7 +21,7 @@ from fibertab.io import exrio
 from fibertab.frame import direction
 from fibertab.models.base import SQRT3
 from fibertab.tabulate import make_spec, tabulate
-from format_cases import CASES, FORMAT_MD, Source, refusals
+from format_cases import CASES, FORMAT_MD, HOSTILE, Source, expected, refusals
 
 #: every test here needs the loader compiled with g++ (about 10 s on 2 cores)
 pytestmark = pytest.mark.slow
@@ -173,8 +173,57 @@ def test_refuses_what_the_python_loader_refuses(rid, probe, source, tmp_path):
     assert kind == row.error == type(info.value).__name__
     assert row.pattern(path).match(message), f"{rid}: {message}"
     # the message itself, up to the library's own words for a reason ({reason} rows)
-    if "{reason}" not in row.message and rid not in ("R13",):
+    if "{reason}" not in row.message or rid in ("R13",):  # R13's reasons are FORMAT.md §5's, not a library's
         assert message == str(info.value)
+
+
+@pytest.mark.parametrize("name", list(HOSTILE))
+def test_hostile_files_get_the_python_loaders_refusal(name, probe, source, tmp_path):
+    """Issue 20's hostile files: the C++ loader refuses each with the Python loader's kind and
+    exactly its message (JSON faults with FORMAT.md §5's reasons and byte offsets, values shown
+    as Python shows them, truncations found in the offset table)."""
+    build, error, message = HOSTILE[name]
+    path = build(source, tmp_path)
+    with pytest.raises(errors.TableFileError) as info:
+        fibertab.load(path)
+    rc, out = _check(probe, path)
+    assert rc == 3, out
+    kind, cpp = out.split("\t", 1)
+    assert kind == error == type(info.value).__name__
+    assert cpp == str(info.value)
+    if message is not None:
+        assert cpp == expected(message, path)
+
+
+def test_damaged_documents_get_the_same_answer(probe, source, tmp_path):
+    """1 to 3 bytes of the JSON document replaced (by NUL, quotes, backslashes, brackets, digits,
+    UTF-8 lead bytes or anything), 150 times: the C++ loader loads what Python loads and refuses
+    the rest with exactly Python's kind and message."""
+    import struct
+
+    data = source.path.read_bytes()
+    tag = b"fibertab\0string\0"
+    at = data.index(tag) + len(tag)
+    start = at + 4
+    end = start + struct.unpack("<i", data[at:at + 4])[0]
+    rng = np.random.default_rng(20)
+    picks = [0, 0x22, 0x5C, 0x7B, 0x7D, 0x5B, 0x2C, 0x3A, 0x31, 0x2E, 0x65, 0x2D, 0x75, 0xC3, 0xED, 0xFF]
+    path = tmp_path / "damaged.exr"
+    outcomes = set()
+    for _ in range(150):
+        raw = bytearray(data)
+        for _ in range(int(rng.integers(1, 4))):
+            raw[int(rng.integers(start, end))] = int(rng.choice(picks)) if rng.random() < 0.8 else int(rng.integers(256))
+        path.write_bytes(bytes(raw))
+        try:
+            fibertab.load(path)
+            want = "ok"
+        except errors.TableFileError as exc:
+            want = f"{type(exc).__name__}\t{exc}"
+        proc = subprocess.run([str(probe), "check", str(path)], capture_output=True, timeout=60)
+        assert proc.stdout.decode("utf-8").strip() == want
+        outcomes.add(want.split("(")[0] if want != "ok" else "ok")
+    assert len(outcomes) > 5  # the damage reaches many different rules
 
 
 def test_example_program_builds_and_runs(tables, factored_files, tmp_path):
@@ -341,3 +390,52 @@ def test_a_version_2_dense_document_is_dense_in_cpp(probe, tables, tmp_path, rng
         pts = _points(rng, 200, table)
         got = _numbers(_ask(probe, path, ["h " + " ".join(repr(float(v)) for v in p) for p in pts]))
         np.testing.assert_allclose(got, table.eval_angles(*pts.T), rtol=0, atol=1e-7)
+
+
+def test_python_m_prints_the_include_folder():
+    import os
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "fibertab.loaders.cpp"], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    folder = Path(proc.stdout.strip())
+    assert (folder / "fibertab.hpp").is_file() and (folder / "example.cpp").is_file()
+    from fibertab.loaders.cpp import include_dir
+
+    assert folder == include_dir() == HEADER.parent
+
+
+def _documented_builds() -> list[str]:
+    """The g++ command lines that README.md and docs/FORMAT.md give for a program of one's own."""
+    import re
+
+    found = []
+    for doc in (ROOT / "README.md", FORMAT_MD):
+        for m in re.finditer(r"g\+\+ -std=c\+\+17[^`\n]*app\.cpp[^`\n]*", doc.read_text(encoding="utf-8")):
+            found.append(m.group(0).strip())
+    return found
+
+
+@pytest.mark.slow
+def test_the_documented_g_plus_plus_lines_build_a_program_elsewhere(tables, tmp_path):
+    """Each documented build line, run in a folder of its own on a copy of example.cpp (app.cpp),
+    finds the header by itself (through ``python -m fibertab.loaders.cpp``) and builds a program
+    that reads a table."""
+    import os
+    import sys
+
+    lines = _documented_builds()
+    assert len(lines) >= 2, lines
+    shutil.copy(ROOT / "fibertab" / "loaders" / "cpp" / "example.cpp", tmp_path / "app.cpp")
+    env = {**os.environ, "PYTHONPATH": str(ROOT),
+           "PATH": os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])}
+    _compile(ROOT / "tests" / "cpp" / "probe.cpp", tmp_path / "unused")  # skips where g++ or a library is missing
+    for line in dict.fromkeys(lines):
+        exe = tmp_path / "app"
+        proc = subprocess.run(["bash", "-c", f"{line} -o {exe}"], cwd=tmp_path, capture_output=True, text=True,
+                              env=env, timeout=300)
+        assert proc.returncode == 0, (line, proc.stderr[-2000:])
+        run = subprocess.run([str(exe), str(tables["5d"])], capture_output=True, text=True, timeout=60)
+        assert run.returncode == 0 and "intensity table of hast2006" in run.stdout, run.stdout + run.stderr
+        exe.unlink()

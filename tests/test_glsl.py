@@ -254,6 +254,36 @@ def test_half_float_upload_and_half_tables(ctx, table, runtime, tmp_path):
     gpu.release()
 
 
+TEXELS = """
+#version 330 core
+#include "fibertab.glsl"
+uniform sampler2D texels;
+uniform float H_math;
+out vec2 colour;
+void main()
+{
+    float b = texelFetch(texels, ivec2(gl_FragCoord.xy), 0).r;
+    colour = vec2(ft_effective_height(H_math, b), b);
+}
+"""
+
+
+def test_topology_texels_outside_the_unit_interval_are_saturated(ctx, table):
+    """FORMAT.md §9: a shader cannot refuse a texel outside [0, 1]; ft_effective_height saturates
+    it (b < 0 as 0, b > 1 as 1) and takes NaN as ½, and inside [0, 1] is the Python rule."""
+    b = np.array([-1.0, -1e-6, 0.0, 0.3, 1.0, 1.5, 7.0, np.nan], dtype=np.float32)
+    tex = ctx.texture((b.size, 1), 1, b.tobytes(), dtype="f4")
+    gpu = gl.upload(ctx, table)
+    for H_math in (0.1, 0.9, 1.6):
+        got = _render(ctx, TEXELS, gpu, (b.size, 1), {"H_math": H_math}, textures=[("texels", tex)])[0, :, 0]
+        saturated = np.where(np.isnan(b), 0.5, np.clip(b, 0.0, 1.0))
+        from fibertab.topology import effective_height
+
+        np.testing.assert_allclose(got, effective_height(H_math, saturated), rtol=0, atol=1e-6)
+    gpu.release()
+    tex.release()
+
+
 # --- factored tables (docs/FORMAT.md §13) ----------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -267,10 +297,16 @@ def factored_tables():
             "spec_cos": make(heights=3, params={"spec_cos": True})}
 
 
+def _intensity_peaks(table):
+    """The largest (I_d, I_s) of the table's intensities: D's largest value and G's (r = 0)."""
+    return np.array([float(table.D.max()), float(table.G_hat[..., 0].max())])
+
+
 def _factored_tolerance(ctx, table):
-    """1e-3 of the peak (float32 angles and arithmetic, as for dense tables), plus what 8-bit filter
-    weights may add (gl.filter_error_bound) unless the GL is llvmpipe, which filters in float32."""
-    tol = 1e-3 * table.peaks
+    """1e-3 of the intensities' peak (float32 angles and arithmetic, as for dense tables), plus
+    what 8-bit filter weights may add (gl.filter_error_bound) unless the GL is llvmpipe, which
+    filters in float32."""
+    tol = 1e-3 * _intensity_peaks(table)
     if "llvmpipe" not in ctx.info["GL_RENDERER"]:
         tol = tol + gl.filter_error_bound(table)
     return tol
@@ -299,8 +335,9 @@ def test_factored_random_angles_match_the_python_loader(ctx, factored_tables, rn
         nl = np.cos(np.clip(qf[..., 0], -HP + 1e-3, HP - 1e-3)) * np.cos(np.clip(qf[..., 1], *table.axes[0].samples[[0, -1]]))
         got, want = got * nl[..., None], want * nl[..., None]
     err = np.abs(got - want).reshape(-1, 2).max(axis=0)
-    assert (err <= _factored_tolerance(ctx, table)).all(), f"max error {err} against peaks {table.peaks}"
-    assert (want[..., 1] > 0.1 * table.peaks[1]).sum() > 20  # the lobe is in the sample
+    peaks = _intensity_peaks(table)
+    assert (err <= _factored_tolerance(ctx, table)).all(), f"max error {err} against peaks {peaks}"
+    assert (want[..., 1] > 0.1 * peaks[1]).sum() > 20  # the lobe is in the sample
     for o in (qa, qh):
         o.release()
     gpu.release()
@@ -316,7 +353,7 @@ def test_factored_sphere_render_matches_the_python_loader(ctx, factored_tables):
     assert (got[~inside] == -1.0).all()
     err = np.abs(got[inside] - want[inside]).max(axis=0)
     assert (err <= _factored_tolerance(ctx, table)).all(), f"max error {err} against peaks {table.peaks}"
-    assert (want[inside][:, 1] > 0.1 * table.peaks[1]).sum() > 20 and (got[inside][:, 0] == 0).sum() > 50
+    assert (want[inside][:, 1] > 0.1 * _intensity_peaks(table)[1]).sum() > 20 and (got[inside][:, 0] == 0).sum() > 50
 
 
 def test_one_program_shades_with_either_kind(ctx, factored_tables, table):

@@ -13,8 +13,9 @@ import click
 
 import fibertab
 from fibertab.errors import FibertabError, ParameterError
+from fibertab.tabulate.settings import shape_label
 
-from fibertab_cli.common import CONTEXT, check_output, check_size, gib
+from fibertab_cli.common import CONTEXT, any_suffix_option, check_output, check_size, gib
 from fibertab_cli.common import fail as _fail
 from fibertab_cli.common import parse_param as _parse_param
 
@@ -26,7 +27,7 @@ class _Terminated(BaseException):
 
 @click.command("export", context_settings=CONTEXT)
 @click.argument("model", required=False, default=fibertab.DEFAULT_MODEL, metavar="[MODEL]")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+@click.option("-o", "--output", required=True, type=click.Path(path_type=Path), metavar="FILE",
               help="The EXR table to write (a name ending in .exr).")
 @click.option("-n", "--exponent", type=float, help="Specular exponent n ≥ 0.  [default: 20]")
 @click.option("--lobe", type=click.Choice(["phong", "blinn"]), help="Specular lobe.  [default: phong]")
@@ -54,7 +55,7 @@ class _Terminated(BaseException):
               help="Store only θ_L ≥ 0 and φ_L ≥ 0 (exact mirror symmetries; needs even resolutions).")
 @click.option("--factored", is_flag=True,
               help="Write a factored table (docs/FORMAT.md §13): the exact θ factorisation of a Phong model, D(φ_L, "
-                   "φ_E, H) and G(φ_L, φ_E, H, r); about 47x smaller and more accurate than the dense default. "
+                   "φ_E, H) and G(φ_L, φ_E, H, r); about 44x smaller and more accurate than the dense default. "
                    "Not for --lobe blinn.")
 @click.option("--r-samples", "r_samples", type=int, metavar="N",
               help="Samples of r of a factored table.  [default: 14]")
@@ -63,25 +64,28 @@ class _Terminated(BaseException):
               help="fast: what depends on (H, φ) and (H, φ_L, φ_E) computed once; direct: every cell from "
                    "scratch (slower, an independent check).")
 @click.option("--chunk", type=click.IntRange(1, 1 << 26), metavar="CELLS",
-              help="Cells per kernel launch.  [default: 16384 (H, φ_L, φ_E) triples (fast), 1048576 (direct)]")
+              help="Cells per kernel launch (the fast kernel rounds it to whole (H, φ_L) rows).  [default: "
+                   "fast: 16384 × N(θ_L) × N(θ_V) cells, those of 16384 (H, φ_L, φ_E) triples; direct: 1048576 "
+                   "cells]")
 @click.option("--compression", type=click.Choice(["zip", "piz", "none"]), default="zip", show_default=True,
               help="EXR compression: zip is the smallest file; none writes fastest.")
-@click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file; allow a name not ending in .exr.")
+@click.option("-f", "--force", is_flag=True, help="Overwrite an existing output file.")
+@any_suffix_option
 @click.option("--force-size", is_flag=True, help="Export even if the table needs more memory than is available.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 def command(model: str, output: Path, exponent: float | None, lobe: str | None, spec_cos: bool | None,
            params: tuple[str, ...], resolution: int | None, theta_l: int | None, phi_l: int | None,
            theta_v: int | None, phi_e: int | None, heights: int | None, height: float | None, sampling: str,
            quantity: str,
-           precision: str, fold: bool, factored: bool, r_samples: int | None, device: str | None, kernel: str,
-           chunk: int | None, compression: str, force: bool, force_size: bool, quiet: bool) -> None:
+           precision: str, fold: bool, factored: bool, r_samples: int | None, device: str | None, kernel: str, chunk: int | None,
+           compression: str, force: bool, any_suffix: bool, force_size: bool, quiet: bool) -> None:
     """Tabulate MODEL (default hast2006) into the EXR table OUTPUT.
 
     The table samples θ_L, θ_V (equally spaced; at cell centres for --quantity brdf) and φ_L, φ_E
     (Chebyshev points, dense towards the horizon) in (−90°, 90°) and, for hast2006, the
     height H (nodes of [0, √3]); its header describes it completely (see `fibertab info`).
     With --factored it holds instead the θ-free factors D and G of a Phong model on
-    (φ_L, φ_E[, H], r), 56 x 56 [x 32] x 14 by default (6.0 MB), from which every lookup
+    (φ_L, φ_E[, H], r), 56 x 64 [x 30] x 14 by default (6.5 MB), from which every lookup
     rebuilds the exact θ dependence.
     The written path is printed on stdout. Before any work, the output is checked (writable,
     not an existing file without --force) and so is the memory the export needs: about the
@@ -114,21 +118,20 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
                                            "samples, nothing folded, its own kernel)")
         elif r_samples is not None:
             raise click.UsageError("--r-samples applies to factored tables only (add --factored)")
-        params_ = m.params_type.from_mapping(values, m.name)
+        # the same settings → spec as a sweep plan's rows (fibertab.tabulate.settings)
         if factored:
-            spec = tb.make_spec(m.name, params_, phi_l=phi_l or resolution, phi_e=phi_e or resolution,
-                                heights=heights, height=height, quantity=quantity, precision=precision,
-                                factored=True, r_samples=r_samples)
+            settings = {"model": m.name, "resolution": resolution, "phi_l_samples": phi_l, "phi_e_samples": phi_e,
+                        "heights": heights, "height": height, "quantity": quantity, "precision": precision,
+                        "factored": True, "r_samples": r_samples}
         else:
-            spec = tb.make_spec(
-                m.name, params_,
-                theta_l=theta_l or resolution, phi_l=phi_l or resolution,
-                theta_v=theta_v or resolution, phi_e=phi_e or resolution,
-                heights=heights, height=height, quantity=quantity, precision=precision, fold=fold,
-                sampling=sampling)
+            settings = {"model": m.name, "resolution": resolution, "theta_l_samples": theta_l,
+                        "phi_l_samples": phi_l, "theta_v_samples": theta_v, "phi_e_samples": phi_e,
+                        "heights": heights, "height": height, "quantity": quantity, "precision": precision,
+                        "fold": fold, "sampling": sampling}
+        spec = tb.spec_from_settings(settings, values).spec
     except FibertabError as exc:
         raise _fail(exc) from None
-    check_output(output, force, suffixes=(".exr",), what="a table")
+    check_output(output, force, suffixes=(".exr",), what="a table", any_suffix=any_suffix)
     check_size(export_memory(spec, kernel, chunk), f"this {m.name} table ({spec.cells:.3g} cells, {gib(table_bytes(spec))})",
                "try --fold (a quarter of θ_L, φ_L stored), --precision half (half the bytes) or a smaller "
                "--resolution / --heights", force_size)
@@ -137,7 +140,7 @@ def command(model: str, output: Path, exponent: float | None, lobe: str | None, 
     except FibertabError as exc:
         raise _fail(exc) from None
 
-    shape = "x".join(str(a.count) for a in spec.axes)
+    shape = shape_label(spec)
     previous = signal.getsignal(signal.SIGTERM)
 
     def on_term(signum: int, frame: Any) -> None:

@@ -24,8 +24,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from fibertab.axes import HEIGHT_AXIS, R_AXIS, THETA_INSET, Axis, index_coordinate, warp
 from fibertab.errors import ParameterError
+from fibertab.loaders.base import CHANNELS, TableBase
+from fibertab.loaders.dense import Table
 from fibertab.loaders.interpolate import LOOKUP_BLOCK, multilinear
-from fibertab.loaders.table import CHANNELS, Table, TableBase
 
 HALF_PI = 0.5 * math.pi
 #: a brdf lookup divides by cos θ_L' cos φ_L', θ_L' clamped to |θ_L'| ≤ π/2 − this (docs/FORMAT.md §13.4)
@@ -97,8 +98,12 @@ class FactoredTable(TableBase):
 
     @property
     def peaks(self) -> NDArray[np.float64]:
-        """The largest diffuse factor and the largest Ĝ at r = r_0 (the specular's largest value
-        on the cone θ_V = −θ_L, reached towards grazing θ)."""
+        """The largest value of each channel, (diffuse, specular): of an intensity table the largest
+        D and the largest Ĝ at r = 0 (the specular's supremum, on the cone θ_V = −θ_L towards grazing
+        θ); of a brdf table, which grows towards the poles, the largest on :meth:`sampling_table`
+        (its θ samples at cell centres, as a dense brdf table's)."""
+        if self.quantity == "brdf":
+            return self.sampling_table().peaks
         return np.array([float(self.values[..., 0].max()), float(self.values[..., 1].max())])
 
     # --- lookups -------------------------------------------------------------------------

@@ -28,7 +28,7 @@
 // GPUs): a factored lookup then errs by up to 1/256 of the step between neighbouring texels
 // along each axis (docs/FORMAT.md 13.4), where the dense path's own arithmetic is float32.
 //
-// Shading (docs/FORMAT.md 9, the same in every fibertab loader): f_r (N.L) = kd/pi I_d + ks I_s,
+// Shading (docs/FORMAT.md §12, the same in every fibertab loader): f_r (N.L) = kd/pi I_d + ks I_s,
 // with (I_d, I_s) = f (N.L) per channel; times the irradiance E of a distant light it is the
 // reflected radiance. kd is the albedo of the fibres' Lambertian surface, ks the specular colour.
 
@@ -253,10 +253,14 @@ vec2 ft_lookup_world(vec3 L, vec3 V, vec3 tangent, vec3 normal, float H)
     return ft_lookup(m * L, m * V, H);
 }
 
-// A topology map's texel b in [0, 1] moves the height by 0.5 b - 0.25 (MODEL.md 6.1): clamped.
+// A topology map's texel b in [0, 1] moves the height by 0.5 b - 0.25, the sum clamped to
+// [0, sqrt 3] (MODEL.md 6.1). A shader cannot refuse a texel outside [0, 1] as the other loaders
+// do (FORMAT.md 9): it saturates it (b < 0 acts as 0, b > 1 as 1) and takes a NaN texel as 1/2,
+// no offset. An 8- or 16-bit UNORM texture holds [0, 1] only.
 float ft_effective_height(float H_math, float b)
 {
-    return clamp(H_math + 0.5 * b - 0.25, 0.0, FT_SQRT3);
+    float t = isnan(b) ? 0.5 : clamp(b, 0.0, 1.0);
+    return clamp(H_math + 0.5 * t - 0.25, 0.0, FT_SQRT3);
 }
 
 // (I_d, I_s) = f (N.L) per channel, for unit vectors in the fibre frame (an intensity table's
@@ -267,7 +271,7 @@ vec2 ft_intensities(vec3 L, vec3 V, float H)
     return ft_brdf == 1 ? ds * max(L.z, 0.0) : ds;
 }
 
-// f_r (N.L) = kd/pi I_d + ks I_s: the reflected radiance per unit irradiance (docs/FORMAT.md 9).
+// f_r (N.L) = kd/pi I_d + ks I_s: the reflected radiance per unit irradiance (docs/FORMAT.md §12).
 vec3 ft_shade(vec3 L, vec3 V, float H, vec3 kd, vec3 ks)
 {
     vec2 ds = ft_intensities(L, V, H);
