@@ -24,8 +24,8 @@ Factored tables (docs/FORMAT.md §13) upload as two 3-D textures with hardware (
 filtering: ``ft_D`` (φ_E, φ_L, H) holding D, and ``ft_G`` (φ_E, φ_L, H·n_r + j) holding Ĝ
 (one slab of n_r planes per height; the two heights around H are two fetches and a mix). Each
 axis maps to its texel coordinate in closed form (its sampling's warp, three uniforms), so a
-lookup is 3 filtered fetches and no search; the factored default (56 × 56 × 32 heights, 14 r
-samples) is 6.0 MB. Filtering runs at the GPU's sub-texel weight precision: many GPUs quantise
+lookup is 3 filtered fetches and no search; the factored default (56 × 64 × 30 heights, 14 r
+samples) is 6.5 MB. Filtering runs at the GPU's sub-texel weight precision: many GPUs quantise
 the weights to 8 bits, so a lookup may differ from the Python loader by up to 1/256 of the step
 between neighbouring texels along each filtered axis (:func:`filter_error_bound`); Mesa's
 llvmpipe filters float textures in float32.
