@@ -138,7 +138,8 @@ vec2 ft_factored(float rho_l, float st_l, float phi_l, float rho_v, float st_v, 
     float ue = ft_index(1, phi_e);
     float uh = ft_index(2, H);
     vec3 n = vec3(ft_fcount.yx, ft_fcount.z);
-    float d = texture(ft_D, (vec3(ue, ul, uh) + 0.5) / n).r;
+    // level 0 given: no derivatives to take (the textures have no mipmaps)
+    float d = textureLod(ft_D, (vec3(ue, ul, uh) + 0.5) / n, 0.0).r;
     float c = rho_l * rho_v - st_l * st_v;   // cos(theta_l + theta_v)
     float i_d = d;
     if (FT_A != 1.0)
@@ -156,9 +157,9 @@ vec2 ft_factored(float rho_l, float st_l, float phi_l, float rho_v, float st_v, 
         float k = min(floor(uh), max(n.z - 2.0, 0.0));
         float depth = n.z * float(n_r);
         vec2 xy = (vec2(ue, ul) + 0.5) / n.xy;
-        float g = texture(ft_G, vec3(xy, (k * float(n_r) + ur + 0.5) / depth)).r;
+        float g = textureLod(ft_G, vec3(xy, (k * float(n_r) + ur + 0.5) / depth), 0.0).r;
         if (ft_fcount.z > 1) {
-            float g1 = texture(ft_G, vec3(xy, ((k + 1.0) * float(n_r) + ur + 0.5) / depth)).r;
+            float g1 = textureLod(ft_G, vec3(xy, ((k + 1.0) * float(n_r) + ur + 0.5) / depth), 0.0).r;
             g = mix(g, g1, uh - k);
         }
         if (FT_B != 0.0)
