@@ -425,6 +425,11 @@ print(json.dumps({"res": res, "shared": b1.j is b2.j}))
 """
 
 
+#: the χ² test's integration resolution per table kind (README.md states both): Mitsuba's default
+#: for the dense kind, 16 (stricter) for the factored kind
+CHI2_IRES = {"dense": 4, "factored": 16}
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(_libllvm() is None, reason="Dr.Jit's llvm variants need libLLVM 19 (apt-get install -y libllvm19)")
 @pytest.mark.parametrize("kind", ["dense", "factored"])
@@ -437,7 +442,7 @@ def test_chi_square_of_the_sampling(kind, small_table_path, factored_path, tmp_p
     from the factors, its sampler on the plugin's sampling grid) at an integration resolution of
     16 (ires) per bin."""
     env = dict(os.environ, DRJIT_LIBLLVM_PATH=_libllvm())
-    path, ires = (small_table_path, 4) if kind == "dense" else (factored_path, 16)
+    path, ires = (small_table_path if kind == "dense" else factored_path), CHI2_IRES[kind]
     # in a folder of its own: mitsuba.chi2 dumps chi2_data.py into the working folder when a case fails
     proc = subprocess.run([sys.executable, "-c", CHI2, str(path), str(ires)], capture_output=True, text=True,
                           timeout=900, env=env, cwd=tmp_path)

@@ -77,9 +77,12 @@ def test_the_readme_states_the_chi_square_resolution_the_test_uses():
     import test_mitsuba
 
     pytest.importorskip("mitsuba")
-    used = set(re.findall(r"ires=(\d+)", test_mitsuba.CHI2))
-    stated = re.search(r"Mitsuba's χ² test passes for .*? with `ires=(\d+)`, Mitsuba's default", " ".join(README.split()))
-    assert stated and used == {stated.group(1)}, (used, stated)
+    used = test_mitsuba.CHI2_IRES  # per table kind
+    text = " ".join(README.split())
+    stated = re.search(r"Mitsuba's χ² test passes for .*? with `ires=(\d+)`, Mitsuba's default", text)
+    assert stated and str(used["dense"]) == stated.group(1), (used, stated)
+    factored = re.search(r"a factored table passes it with `ires=(\d+)`", text)
+    assert factored and str(used["factored"]) == factored.group(1), (used, factored)
     import inspect
 
     from mitsuba.chi2 import ChiSquareTest
