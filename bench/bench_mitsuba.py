@@ -7,7 +7,8 @@ depth 3 (light and BSDF sampling with MIS), the BSDF either ``roughconductor`` (
 ``fibertab`` (k_d = 0.3, k_s = 0.6, H = 0.8) with a 4-D table of the default angle axes
 (tabulated unless --table is given), and a trivial Python BSDF (a constant cosine lobe), the
 floor of what any Python plugin costs. Each render runs twice and the second time counts (the
-first compiles Dr.Jit's kernels in JIT variants, builds the sampler). Prints seconds per render
+first compiles Dr.Jit's kernels in JIT variants, builds the sampler; in a JIT variant the three
+scenes then render in turn five times and each one's best counts). Prints seconds per render
 and the ratios to roughconductor per variant, and the resident memory the fibertab scene added
 (its table, samplers and their Dr.Jit arrays, and the scene's kernels) and what one more table
 (a copy of the file, in a second scene) adds. With --factored, then the factored default and the
@@ -67,6 +68,16 @@ def rss():  # resident memory now, bytes
     with open("/proc/self/statm") as fh:
         return int(fh.read().split()[1]) * __import__("os").sysconf("SC_PAGE_SIZE")
 out = {}
+scalar = sys.argv[1].startswith("scalar")
+def render(sc, k):
+    t0 = time.perf_counter()
+    img = mi.render(sc, seed=k)
+    if not scalar:  # the LLVM backend runs kernels asynchronously: wait for the image
+        import drjit as dr
+        dr.eval(img)
+        dr.sync_thread()
+    return time.perf_counter() - t0
+scenes = {}
 for name, bsdf in (("roughconductor", {"type": "roughconductor", "alpha": 0.2}),
                    ("trivial_python", {"type": "trivial_python"}),
                    ("fibertab", {"type": "fibertab", "filename": path, "height": 0.8,
@@ -74,16 +85,17 @@ for name, bsdf in (("roughconductor", {"type": "roughconductor", "alpha": 0.2}),
     if name == "fibertab":
         import gc; gc.collect()
         before = rss()
-    sc = scene(bsdf)
-    times = []
-    for k in range(2):
-        t0 = time.perf_counter()
-        img = mi.render(sc, seed=k)
-        mi.Float(0) if sys.argv[1].startswith("scalar") else __import__("drjit").eval(img)
-        times.append(time.perf_counter() - t0)
-    out[name] = times[-1]
+    scenes[name] = scene(bsdf)
+    render(scenes[name], 0)  # compiles the kernels (JIT), builds the sampler
     if name == "fibertab":
         out["rss"] = rss() - before  # the table, its samplers and their arrays, and the scene's kernels
+# the renders timed in turn, round after round (a busy spell of the shared CPU hits them alike);
+# each scene's best round counts
+for name in scenes:
+    out[name] = float("inf")
+for k in range(1 if scalar else 5):
+    for name, sc in scenes.items():
+        out[name] = min(out[name], render(sc, k + 1))
 # one more table (a copy of the file: a table of its own) in a scene of its own, the kernels compiled
 import shutil, tempfile, os
 copy = os.path.join(tempfile.mkdtemp(), "copy.exr")

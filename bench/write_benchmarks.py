@@ -71,7 +71,7 @@ importance sampling (`Table.sample`, MIS with cosine sampling) and with cosine s
 in Python and through the Mitsuba plugin (llvm_ad_rgb), at n = 20 and 200 (`bench/bench_sampling.py`
 describes the scene)."""),
     ("The Mitsuba plugin against Mitsuba's own BSDF",
-     ["bench_mitsuba.py", "--factored"],
+     ["bench_mitsuba.py", "--factored", "--size", "96", "--spp", "16"],
      """Render time of a sphere with the `fibertab` BSDF against `roughconductor`, and against a
 trivial Python BSDF (the floor of any Python plugin), per variant; then (llvm_ad_rgb) the factored
 default against the dense 5-D default: render time and the resident memory each table's scene
