@@ -63,8 +63,9 @@ fills from the factors, of :data:`FACTORED_SAMPLING_GRID` counts (so that a fact
 table's scene holds tens of MB, not the dense default's 0.8 GB; ``conserve_energy`` bounds the
 albedo on that grid too).
 
-JIT variants run the lookup and the sampler with Dr.Jit gathers (bench/bench_mitsuba.py: about
-5x the time of ``roughconductor``); scalar variants call the Python loader's one-point paths
+JIT variants run the lookup and the sampler with Dr.Jit gathers (bench/bench_mitsuba.py, the
+renders waited for and timed in turn: 1.5 to 2x the time of ``roughconductor`` on a 192 x 192,
+32 spp sphere in llvm_ad_rgb, a factored table the least); scalar variants call the Python loader's one-point paths
 (:meth:`~fibertab.loaders.table.Table.lookup`, :meth:`~fibertab.loaders.table.Table.pdf_one`,
 :meth:`~fibertab.loaders.table.Table.draw_one`), tens of microseconds per call, far slower than a
 built-in plugin: render with a JIT variant where speed matters.
