@@ -66,6 +66,14 @@ same file cut to 148 kB, refused from its offset table before anything is alloca
     ("Lookups in a loaded table",
      ["bench_lookup.py"],
      "Vectorised multilinear lookups of `Table.eval` per second."),
+    ("Shading in GLSL: dense and factored tables against Blinn–Phong",
+     ["bench_lookup.py", "--shade"],
+     """A full-screen 960 × 540 pass of `ft_shade_world` (a normal, a fibre tangent and a height per
+pixel, one light) from the dense default and the factored default, against a plain Blinn–Phong
+pass of the same geometry, in one GL context (Mesa's llvmpipe through EGL: software GL on the
+shared CPU, so only the ratios within the run count); the factored table through the include as
+it ships (the kind a uniform) and compiled for its kind (`expand_includes(src, "factored")`);
+the textures' GPU memory; then the factored lookups against the Python loader."""),
     ("Importance sampling",
      ["bench_sampling.py", "--mitsuba"],
      """Pixel variance of a specular-only fibre sphere at equal samples per pixel, with the tables'
@@ -73,9 +81,11 @@ importance sampling (`Table.sample`, MIS with cosine sampling) and with cosine s
 in Python and through the Mitsuba plugin (llvm_ad_rgb), at n = 20 and 200 (`bench/bench_sampling.py`
 describes the scene)."""),
     ("The Mitsuba plugin against Mitsuba's own BSDF",
-     ["bench_mitsuba.py"],
+     ["bench_mitsuba.py", "--factored", "--size", "96", "--spp", "16"],
      """Render time of a sphere with the `fibertab` BSDF against `roughconductor`, and against a
-trivial Python BSDF (the floor of any Python plugin), per variant."""),
+trivial Python BSDF (the floor of any Python plugin), per variant; then (llvm_ad_rgb) the factored
+default against the dense 5-D default: render time and the resident memory each table's scene
+adds."""),
     ("Sweeps on Dask",
      ["bench_sweep.py"],
      """`fibertab sweep` throughput (tables/s, cells/s) on an embedded Dask `LocalCluster` of 1 and 2
