@@ -9,8 +9,8 @@ mode (table, and automatic level) where a tile of two fibres on the outer equato
 (the close-up level active) and 1 pixel (the table everywhere), each against a Blinn–Phong pass
 at its distance. The passes of one distance are timed round-robin, a frame of each per round. Each row is the median of --frames
 frames after a warm-up, each frame finished (``ctx.finish()``) before it is timed. Without
---table the tables are the viewer's defaults, exported in memory (24 samples per angle axis,
-17 of H); give factored tables with --table to measure them.
+--table the tables are the viewer's defaults, exported in memory (factored, at their default
+axes); give other tables with --table to measure them (dense ones too).
 """
 
 from __future__ import annotations

@@ -82,10 +82,13 @@ def has_display() -> bool:
                                    "5-D hast2006); the models not given are exported in memory.")
 @click.option("-n", "--exponent", type=float, default=20.0, show_default=True,
               help="Specular exponent of the tables exported in memory.")
+@click.option("--kind", type=click.Choice(["factored", "dense"]), default="factored", show_default=True,
+              help="The kind of the tables exported in memory: factored (FORMAT.md §13, 6.5 MB and three "
+                   "filtered fetches a lookup, at their default axes) or dense.")
 @click.option("-r", "--resolution", type=click.IntRange(2, 128), default=DEFAULT_RESOLUTION, show_default=True,
-              help="Samples per angle axis of the tables exported in memory.")
+              help="Samples per angle axis of the dense tables exported in memory (--kind dense).")
 @click.option("--heights", type=click.IntRange(2, 257), default=DEFAULT_HEIGHTS, show_default=True,
-              help="Samples of H of the hast2006 table exported in memory.")
+              help="Samples of H of the dense hast2006 table exported in memory (--kind dense).")
 @click.option("--mesh", "mesh_path", type=click.Path(dir_okay=False, path_type=Path), metavar="FILE",
               help="Show this mesh (OBJ, PLY or STL, with vertex normals) instead of the torus.")
 @click.option("--tangent-axis", metavar="X,Y,Z",
@@ -113,7 +116,7 @@ def has_display() -> bool:
 @click.option("-q", "--quiet", is_flag=True, help="No progress on stderr.")
 def command(offscreen: bool, output: Path | None, size: str | None, mode: str, split: str | None, lod: str,
             distances: tuple[float, ...], elevation: float, azimuth: float, fibres: float, table_paths: tuple[Path, ...],
-            exponent: float, resolution: int, heights: int, mesh_path: Path | None, tangent_axis: str | None,
+            exponent: float, kind: str, resolution: int, heights: int, mesh_path: Path | None, tangent_axis: str | None,
             height: float, topology: str, map_image: Path | None, map_seed: int | None, map_strength: float,
             lights: tuple[str, ...], exposure: str, benchmark: bool, frames: int, device: str | None,
             force: bool, any_suffix: bool, force_size: bool, quiet: bool) -> None:
@@ -123,7 +126,8 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
     the fibres are drawn one by one (a 2-D ray cast in each tile's cross-section), far away the
     table shades the surface, and in between the two blend by the fibre period in pixels (the
     table is the footprint average of the close-up, so nothing pops). Tables not given with
-    --table are exported in memory (24 samples per angle, 17 of H by default: a few seconds).
+    --table are exported in memory: factored at their default axes (--kind dense: 24 samples per
+    angle, 17 of H), in about a second.
 
     \b
     Keys: 1-4 mode, S split (next mode on the right), L level of detail, M map on/off,
@@ -174,7 +178,7 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
     require("view", [("moderngl", "moderngl")] + ([] if offscreen else [("glfw", "glfw")]))
     phases = Phases(quiet)
     try:
-        mesh, tables, texels = _inputs(mesh_path, axis, table_paths, exponent, resolution, heights, device,
+        mesh, tables, texels = _inputs(mesh_path, axis, table_paths, exponent, kind, resolution, heights, device,
                                        map_image, map_seed, phases)
         if offscreen:
             _offscreen(settings, cameras, mesh, tables, texels, output, benchmark, frames, force, phases, scale is None)
@@ -192,7 +196,7 @@ def command(offscreen: bool, output: Path | None, size: str | None, mode: str, s
         sys.exit(130)
 
 
-def _inputs(mesh_path: Path | None, axis: Any, table_paths: tuple[Path, ...], exponent: float, resolution: int,
+def _inputs(mesh_path: Path | None, axis: Any, table_paths: tuple[Path, ...], exponent: float, kind: str, resolution: int,
             heights: int, device: str | None, map_image: Path | None, map_seed: int | None,
             phases: Phases) -> tuple[Any, dict[str, Any], Any]:
     """The mesh, the tables ``{model: Table}`` (given, then exported in memory) and the map's texels."""
@@ -211,6 +215,7 @@ def _inputs(mesh_path: Path | None, axis: Any, table_paths: tuple[Path, ...], ex
 
         runtime = Runtime(device)
         tabs = rd.export_tables(exponent, resolution=resolution, heights=heights, models=missing, runtime=runtime,
+                                factored=kind == "factored",
                                 progress=lambda label, cells: phases.start(f"exporting {label}", cells))
         phases.close()
         tables.update({m: from_tabulated(t) for m, t in tabs.items()})

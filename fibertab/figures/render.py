@@ -291,7 +291,7 @@ class DirectShader:
 
 def export_tables(
     exponent: float = 20.0, *, resolution: int = 32, heights: int = 9, models: Sequence[str] = MODELS_NEEDED,
-    runtime: Any = None, progress: Callable[[str, int], Progress | None] | None = None,
+    runtime: Any = None, progress: Callable[[str, int], Progress | None] | None = None, factored: bool = False,
 ) -> dict[str, Any]:
     """Tabulate the figure's tables in memory, ``{model: Tabulated}`` (nothing is written).
 
@@ -300,6 +300,8 @@ def export_tables(
     on the floor, d = 2, h = 1). Even resolutions are folded (MODEL.md §8.1: only θ_L ≥ 0,
     φ_L ≥ 0 are computed, a quarter of the cells) and unfolded by the loader.
     ``progress(label, cells)`` may return a callback that receives the cells of each chunk.
+    ``factored`` makes factored tables at their default axes instead (docs/FORMAT.md §13;
+    ``resolution`` and ``heights`` are the dense tables').
     """
     from fibertab.tabulate.opencl import get_runtime
     from fibertab.tabulate import make_spec, tabulate
@@ -307,8 +309,11 @@ def export_tables(
     rt = runtime if runtime is not None else get_runtime()
     out = {}
     for name in models:
-        spec = make_spec(name, {"exponent": exponent}, theta_l=resolution, phi_l=resolution,
-                         theta_v=resolution, phi_e=resolution, heights=heights, fold=resolution % 2 == 0)
+        if factored:
+            spec = make_spec(name, {"exponent": exponent}, factored=True)
+        else:
+            spec = make_spec(name, {"exponent": exponent}, theta_l=resolution, phi_l=resolution,
+                             theta_v=resolution, phi_e=resolution, heights=heights, fold=resolution % 2 == 0)
         label = f"{name} {shape_label(spec)}"
         out[name] = tabulate(spec, rt, progress=progress(label, spec.cells) if progress else None)
     return out

@@ -38,8 +38,10 @@ class ViewError(FibertabError, RuntimeError):
     """No OpenGL context, or a table or mesh the viewer cannot draw."""
 
 
-def shader_source(name: str) -> str:
-    """A shader of ``fibertab/view/shaders`` with its includes expanded (closeup.glsl, then fibertab.glsl)."""
+def shader_source(name: str, table: Any = None) -> str:
+    """A shader of ``fibertab/view/shaders`` with its includes expanded (closeup.glsl, then fibertab.glsl,
+    compiled for ``table``'s kind and constants where one is given: software GL runs both sides of a
+    uniform branch, so a program per table is what keeps a factored lookup at three fetches)."""
     from fibertab.loaders import gl
 
     folder = resources.files("fibertab.view") / "shaders"
@@ -47,7 +49,7 @@ def shader_source(name: str) -> str:
     if '#include "closeup.glsl"' in text:
         text = text.replace('#include "closeup.glsl"', (folder / "closeup.glsl").read_text(encoding="utf-8"), 1)
     if '#include "fibertab.glsl"' in text:
-        text = gl.expand_includes(text)
+        text = gl.expand_includes(text, table)
     return text
 
 
@@ -71,8 +73,10 @@ class Renderer:
         self.mesh = mesh
         self.tables = dict(tables)
         try:
-            self.program = ctx.program(vertex_shader=shader_source("view.vert"),
-                                       fragment_shader=shader_source("fibres.frag"))
+            # one program per table, compiled for its kind (and a factored table's constants)
+            self.programs = {model: ctx.program(vertex_shader=shader_source("view.vert"),
+                                                fragment_shader=shader_source("fibres.frag", table))
+                             for model, table in self.tables.items()}
             self.baseline = ctx.program(vertex_shader=shader_source("view.vert"),
                                         fragment_shader=shader_source("blinn.frag"))
         except Exception as exc:
@@ -80,7 +84,7 @@ class Renderer:
         vbo = ctx.buffer(mesh.interleaved().tobytes())
         ibo = ctx.buffer(np.ascontiguousarray(mesh.faces, dtype=np.int32).tobytes())
         layout = [(vbo, "3f 3f 3f 2f", "in_position", "in_normal", "in_tangent", "in_uv")]
-        self.vao = ctx.vertex_array(self.program, layout, ibo)
+        self.vaos = {model: ctx.vertex_array(prog, layout, ibo) for model, prog in self.programs.items()}
         self.vao_baseline = ctx.vertex_array(self.baseline, [(vbo, "3f 3f 20x", "in_position", "in_normal")], ibo)
         self.gpu: dict[str, Any] = {}
         for model, table in self.tables.items():
@@ -159,18 +163,22 @@ class Renderer:
         for mode, box in zip(s.modes, halves):
             if s.split is not None:
                 ctx.scissor = box
-            self.gpu[MODES[mode].model].bind(self.program)  # the table's own units and ft_* uniforms
-            self._set(self.program, common | self._mode_uniforms(s, mode))
-            self.vao.render()
+            uniforms = common | self._mode_uniforms(s, mode)  # refuses a mode without its table
+            model = MODES[mode].model
+            self.gpu[model].bind(self.programs[model])  # the table's own units and ft_* uniforms
+            self._set(self.programs[model], uniforms)
+            self.vaos[model].render()
         ctx.scissor = None
 
     def release(self) -> None:
         for g in self.gpu.values():
             g.release()
         self.map.release()
-        self.vao.release()
+        for v in self.vaos.values():
+            v.release()
         self.vao_baseline.release()
-        self.program.release()
+        for p in self.programs.values():
+            p.release()
         self.baseline.release()
 
 
