@@ -38,20 +38,20 @@ DEFAULT_SAMPLING = "adapted"
 Progress = Callable[[int], None]
 
 
-@dataclass(frozen=True)
-class TableSpec:
-    """What to tabulate: a model with its parameters, the axes, the quantity and precision."""
+class _SpecBase:
+    """What both kinds of spec share (a mixin of the frozen dataclasses :class:`TableSpec` and
+    :class:`FactoredSpec`): the checks of the model, quantity, precision, axes and fixed height,
+    and the lookups of the model, an axis and the heights."""
 
     model: str
     params: Params
-    axes: tuple[Axis, ...]  # θ_L, φ_L, θ_V, φ_E, then H for 5-D tables
-    quantity: str = "intensity"
-    precision: str = "float"
-    #: the fixed H of a 4-D hast2006 table
-    fixed_height: float | None = None
-    channels: tuple[str, ...] = field(default=("diffuse", "specular"))
+    axes: tuple[Axis, ...]
+    quantity: str
+    precision: str
+    fixed_height: float | None
 
-    def __post_init__(self) -> None:
+    def _check(self, angle_axes: tuple[str, ...], trailing: tuple[str, ...], what: str) -> Model:
+        """Check the fields; the axes must be ``angle_axes``, H for a height axis, ``trailing``."""
         model = get_model(self.model)
         if not isinstance(self.params, model.params_type):
             raise ParameterError(f"{self.model} takes {model.params_type.__name__} parameters")
@@ -60,13 +60,14 @@ class TableSpec:
         if self.precision not in PRECISIONS:
             raise ParameterError(f"unknown precision {self.precision!r}; choose one of: {', '.join(PRECISIONS)}")
         names = tuple(a.name for a in self.axes)
-        expected = ANGLE_AXES + ((HEIGHT_AXIS,) if model.has_height and self.fixed_height is None else ())
+        expected = angle_axes + ((HEIGHT_AXIS,) if model.has_height and self.fixed_height is None else ()) + trailing
         if names != expected:
-            raise ParameterError(f"a {self.model} table has the axes {expected}; got {names}")
+            raise ParameterError(f"a {what}{self.model} table has the axes {expected}; got {names}")
         if self.fixed_height is not None:
             if not model.has_height:
                 raise ParameterError(f"model {self.model} has no topology height H to fix")
             object.__setattr__(self, "fixed_height", check_height(self.fixed_height))
+        return model
 
     @property
     def model_obj(self) -> Model:
@@ -88,6 +89,24 @@ class TableSpec:
         if self.has_height_axis:
             return self.axis(HEIGHT_AXIS).samples
         return np.array([self.fixed_height if self.fixed_height is not None else 0.0])
+
+
+@dataclass(frozen=True)
+class TableSpec(_SpecBase):
+    """What to tabulate: a model with its parameters, the axes, the quantity and precision."""
+
+    model: str
+    params: Params
+    axes: tuple[Axis, ...]  # θ_L, φ_L, θ_V, φ_E, then H for 5-D tables
+    quantity: str = "intensity"
+    precision: str = "float"
+    #: the fixed H of a 4-D hast2006 table
+    fixed_height: float | None = None
+    channels: tuple[str, ...] = field(default=("diffuse", "specular"))
+
+    def __post_init__(self) -> None:
+        self._check(ANGLE_AXES, (), "")
+
 
     @property
     def storage_shape(self) -> tuple[int, int, int, int, int]:
@@ -211,7 +230,7 @@ def refuse_unfactored(model: Model, params: Params) -> None:
 
 
 @dataclass(frozen=True)
-class FactoredSpec:
+class FactoredSpec(_SpecBase):
     """What to tabulate for a factored table: a model with its parameters, the axes
     (φ_L, φ_E[, H], r), the quantity and precision, and the factors' constants."""
 
@@ -225,43 +244,9 @@ class FactoredSpec:
     kind: str = field(default="factored", init=False)
 
     def __post_init__(self) -> None:
-        model = get_model(self.model)
-        if not isinstance(self.params, model.params_type):
-            raise ParameterError(f"{self.model} takes {model.params_type.__name__} parameters")
-        refuse_unfactored(model, self.params)
-        if self.quantity not in QUANTITIES:
-            raise ParameterError(f"unknown quantity {self.quantity!r}; choose one of: {', '.join(QUANTITIES)}")
-        if self.precision not in PRECISIONS:
-            raise ParameterError(f"unknown precision {self.precision!r}; choose one of: {', '.join(PRECISIONS)}")
-        names = tuple(a.name for a in self.axes)
-        expected = ("phi_l", "phi_e") + ((HEIGHT_AXIS,) if model.has_height and self.fixed_height is None
-                                         else ()) + (R_AXIS,)
-        if names != expected:
-            raise ParameterError(f"a factored {self.model} table has the axes {expected}; got {names}")
-        if self.fixed_height is not None:
-            if not model.has_height:
-                raise ParameterError(f"model {self.model} has no topology height H to fix")
-            object.__setattr__(self, "fixed_height", check_height(self.fixed_height))
+        refuse_unfactored(self.model_obj, self.params)  # before the checks: the reason a Blinn table fails
+        self._check(("phi_l", "phi_e"), (R_AXIS,), "factored ")
 
-    @property
-    def model_obj(self) -> Model:
-        return get_model(self.model)
-
-    def axis(self, name: str) -> Axis:
-        for a in self.axes:
-            if a.name == name:
-                return a
-        raise KeyError(name)
-
-    @property
-    def has_height_axis(self) -> bool:
-        return any(a.name == HEIGHT_AXIS for a in self.axes)
-
-    @property
-    def heights(self) -> NDArray[np.float64]:
-        if self.has_height_axis:
-            return self.axis(HEIGHT_AXIS).samples
-        return np.array([self.fixed_height if self.fixed_height is not None else 0.0])
 
     @property
     def exponent(self) -> float:
