@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from fibertab.axes import HEIGHT_AXIS, R_AXIS, WARPS, Axis, evenly_warped
-from fibertab.io.schema import (FACTORED_FORMAT_VERSION, FORMAT_NAME, FRAME, KIND_CHECKS, MAX_AXIS_SAMPLES, MAX_CELLS,
-                                MIN_AXIS_SAMPLES, PIXEL_TYPES, QUANTITY_DEFINITIONS, _integer, _need,
+from fibertab.io.schema import (FACTORED_FORMAT_VERSION, check_head, FORMAT_NAME, FRAME, KIND_CHECKS, MAX_AXIS_SAMPLES, MAX_CELLS,
+                                MIN_AXIS_SAMPLES, QUANTITY_DEFINITIONS, _integer, _need,
                                 _number, _shown, created)
 from fibertab.models.base import SQRT3
 
@@ -141,15 +141,7 @@ def check_factored(doc: dict[str, Any], where: str) -> dict[str, Any]:
     """Validate a factored document key by key (docs/FORMAT.md §13.6); ``format``,
     ``format_version`` and ``kind`` are already checked. Returns the document with the parsed axes
     under ``_axes``."""
-    for key in FACTORED_REQUIRED_KEYS:
-        _need(key in doc, where, f"the document has no '{key}'")
-    model = doc["model"]
-    _need(isinstance(model, dict) and isinstance(model.get("name"), str) and isinstance(model.get("parameters"), dict),
-          where, "'model' must be an object with a string 'name' and an object 'parameters'")
-    _need(isinstance(doc["quantity"], str) and doc["quantity"] in QUANTITY_DEFINITIONS, where,
-          f"quantity must be \"intensity\" or \"brdf\"; got {_shown(doc['quantity'])}")
-    _need(isinstance(doc["pixel_type"], str) and doc["pixel_type"] in PIXEL_TYPES, where,
-          f"pixel_type must be \"float32\" or \"float16\"; got {_shown(doc['pixel_type'])}")
+    check_head(doc, where, FACTORED_REQUIRED_KEYS)
     axes = doc["axes"]
     _need(isinstance(axes, list) and 3 <= len(axes) <= 4, where, "a factored table's 'axes' must list 3 or 4 axes")
     parsed = [_check_axis(obj, where) for obj in axes]

@@ -390,6 +390,20 @@ def _check_axis(obj: Any, where: str) -> Axis:
     return ax
 
 
+def check_head(doc: dict[str, Any], where: str, required: tuple[str, ...]) -> None:
+    """The checks every kind's document begins with: its required keys, then the model, the
+    quantity and the pixel type (docs/FORMAT.md §10, §13.6)."""
+    for key in required:
+        _need(key in doc, where, f"the document has no '{key}'")
+    model = doc["model"]
+    _need(isinstance(model, dict) and isinstance(model.get("name"), str) and isinstance(model.get("parameters"), dict),
+          where, "'model' must be an object with a string 'name' and an object 'parameters'")
+    _need(isinstance(doc["quantity"], str) and doc["quantity"] in QUANTITY_DEFINITIONS, where,
+          f"quantity must be \"intensity\" or \"brdf\"; got {_shown(doc['quantity'])}")
+    _need(isinstance(doc["pixel_type"], str) and doc["pixel_type"] in PIXEL_TYPES, where,
+          f"pixel_type must be \"float32\" or \"float16\"; got {_shown(doc['pixel_type'])}")
+
+
 def check(doc: Any, where: str) -> dict[str, Any]:
     """Validate a JSON document, key by key, as docs/FORMAT.md §10 lists (not yet against the pixels).
 
@@ -411,15 +425,7 @@ def check(doc: Any, where: str) -> dict[str, Any]:
         # each other kind's checks live in its own module, which registers them on import
         # (fibertab.io.factored_schema; fibertab.io.exrio imports it)
         return KIND_CHECKS[kind](doc, where)
-    for key in REQUIRED_KEYS:
-        _need(key in doc, where, f"the document has no '{key}'")
-    model = doc["model"]
-    _need(isinstance(model, dict) and isinstance(model.get("name"), str) and isinstance(model.get("parameters"), dict),
-          where, "'model' must be an object with a string 'name' and an object 'parameters'")
-    _need(isinstance(doc["quantity"], str) and doc["quantity"] in QUANTITY_DEFINITIONS, where,
-          f"quantity must be \"intensity\" or \"brdf\"; got {_shown(doc['quantity'])}")
-    _need(isinstance(doc["pixel_type"], str) and doc["pixel_type"] in PIXEL_TYPES, where,
-          f"pixel_type must be \"float32\" or \"float16\"; got {_shown(doc['pixel_type'])}")
+    check_head(doc, where, REQUIRED_KEYS)
     axes = doc["axes"]
     _need(isinstance(axes, list) and 4 <= len(axes) <= 5, where, "'axes' must list 4 or 5 axes")
     parsed = [_check_axis(obj, where) for obj in axes]
