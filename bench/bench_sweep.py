@@ -54,7 +54,7 @@ def export_in_process(jobs: list[sw.Job], folder: Path) -> float:
 def export_cli(jobs: list[sw.Job], folder: Path) -> float:
     t0 = time.perf_counter()
     for job in jobs[:3]:
-        r, h = job.settings["theta_l"], job.settings["H"]
+        r, h = job.settings["theta_l_samples"], job.settings["heights"]
         subprocess.run([sys.executable, "-m", "fibertab_cli", "export", "-o", str(folder / job.name), "-r", str(r),
                         "--heights", str(h), "-n", str(job.parameters["exponent"]), "--force", "-q"],
                        check=True, capture_output=True)
