@@ -44,3 +44,4 @@ FT_INLINE int ft_tile_arc(int j, ft_f H, float p0, float p1, ft_f *cx, ft_f *cy,
 
 #include "ft_entry.h"
 #include "ft_tab.h"
+#include "ft_factored.h"

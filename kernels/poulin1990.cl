@@ -40,3 +40,4 @@ FT_INLINE int ft_tile_floor(int j, ft_f H, float p0, float p1, ft_f *x0, ft_f *x
 
 #include "ft_entry.h"
 #include "ft_tab.h"
+#include "ft_factored.h"

@@ -124,7 +124,7 @@ def _what_is_kept(sw: Any, output: Path) -> str:
               help="The folder of the tables and of manifest.jsonl (created if missing).")
 @click.option("-p", "--param", "params", multiple=True, metavar="NAME=V1,V2,...",
               help="Add NAME's values to the product (or START:STOP:COUNT); any setting (model, resolution, "
-                   "theta_l_samples, ..., phi_e_samples, heights, height, quantity, precision, sampling, fold) "
+                   "theta_l_samples, ..., phi_e_samples, heights, height, quantity, precision, sampling, fold, factored, r_samples) "
                    "or model parameter.")
 @click.option("--scheduler", metavar="tcp://HOST:PORT",
               help="Run on this Dask scheduler instead of an embedded local cluster.")

@@ -26,7 +26,7 @@ from fibertab.errors import ParameterError
 SETTINGS: dict[str, type] = {
     "model": str, "resolution": int, "theta_l_samples": int, "phi_l_samples": int, "theta_v_samples": int,
     "phi_e_samples": int, "heights": int, "height": float, "quantity": str, "precision": str, "sampling": str,
-    "fold": bool,
+    "fold": bool, "factored": bool, "r_samples": int,
 }
 #: sample-count setting → the axis it counts
 SAMPLE_COUNTS: dict[str, str] = {"theta_l_samples": "theta_l", "phi_l_samples": "phi_l",
@@ -107,6 +107,23 @@ def spec_from_settings(settings: Mapping[str, Any], parameters: Mapping[str, Any
     if "height" in given and not model.has_height:
         raise ParameterError(f"model {model.name} has no topology height; height applies to hast2006")
     r = given.get("resolution")
+    if given.get("factored", False):  # docs/FORMAT.md §13: no θ axes, Chebyshev φ, nothing folded
+        for k in ("theta_l_samples", "theta_v_samples", "sampling", "fold"):
+            if k in given and (k != "fold" or given[k]):
+                raise ParameterError(f"setting {k!r} does not apply to a factored table (factored = true)")
+        spec = make_spec(model.name, model.params_type.from_mapping(values, model.name),
+                         phi_l=given.get("phi_l_samples", r), phi_e=given.get("phi_e_samples", r),
+                         heights=given.get("heights"), height=given.get("height"),
+                         quantity=given.get("quantity", "intensity"), precision=given.get("precision", "float"),
+                         factored=True, r_samples=given.get("r_samples"))
+        fac: dict[str, Any] = {"quantity": spec.quantity, "precision": spec.precision, "factored": True}
+        for a in spec.axes:
+            fac[{"H": "heights", "r": "r_samples"}.get(a.name, OLD_KEYS.get(a.name, a.name))] = a.count
+        if spec.fixed_height is not None:
+            fac["height"] = spec.fixed_height
+        return Resolved(spec, model.name, spec.params.as_dict(), fac)
+    if "r_samples" in given:
+        raise ParameterError("setting 'r_samples' applies to factored tables only (factored = true)")
     counts = {axis: given.get(setting, r) for setting, axis in SAMPLE_COUNTS.items()}
     sampling = given.get("sampling", DEFAULT_SAMPLING)
     spec = make_spec(model.name, model.params_type.from_mapping(values, model.name), **counts,
@@ -126,6 +143,8 @@ def spec_from_settings(settings: Mapping[str, Any], parameters: Mapping[str, Any
 def shape_label(spec: Any) -> str:
     """A table's axes for a log line: ``32x32x32x32``, and for a folded table what is stored,
     ``32x32x32x32 (folded: 16x16x32x32 stored)``."""
+    if getattr(spec, "kind", "dense") == "factored":
+        return "x".join(str(a.count) for a in spec.axes) + " (factored)"
     full = "x".join(str(a.count * (2 if a.folded else 1)) for a in spec.axes)
     if not spec.folded:
         return full
