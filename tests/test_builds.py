@@ -103,3 +103,47 @@ def test_every_whole_power_matches_the_reference(n, runtime):
     ref = np.where(c > 0.0, np.abs(c) ** n, 0.0)
     got = tab.channels["specular"].astype(np.float64).reshape(ref.shape)
     np.testing.assert_allclose(got, ref, atol=3e-6, rtol=0)
+
+
+def small_factored(model: str, params: dict | None = None, **kw):
+    return make_spec(model, params or {}, factored=True, phi_l=4, phi_e=6, r_samples=5,
+                     heights=3 if MODELS[model].has_height else None, **kw)
+
+
+@pytest.mark.parametrize("model,base", [("hast2006", {}), ("poulin1990", {"d": 3.0, "h": 0.4})])
+def test_factored_tables_build_nothing_new(model, base):
+    """A factored table's kernels (kernels/ft_factored.h) are entries of the fast kernels' own
+    programs: after a dense table, factored ones at every way of the power, the per-cell
+    quadrature, n·L and both quantities build no program, and each factored kernel compiles
+    once (its first table), counted as build time."""
+    rt = Runtime()
+    tabulate(small(model, base), rt)
+    programs = set(rt._programs)
+    assert len(programs) == 2  # setup, main
+    tabulate(small_factored(model, base), rt)
+    assert set(rt._programs) == programs
+    before = rt.build_seconds
+    assert before > 0
+    variants = [{"exponent": 37.0}, {"exponent": 2.0}, {"exponent": 20.25}, {"exponent": 999.0},
+                {"spec_cos": True}, {"exponent": 1e5}, {"exponent": 1.5, "spec_cos": True}]
+    for params in variants:
+        for quantity in ("intensity", "brdf"):
+            tab = tabulate(small_factored(model, {**base, **params}, quantity=quantity), rt)
+            assert np.all(np.isfinite(tab.values)) and tab.values.max() > 0
+    assert set(rt._programs) == programs
+    factored = sorted(k[1] for k in rt.compiled if k[1].startswith("ft_factored"))
+    assert factored == ["ft_factored_planes_big", "ft_factored_planes_cells", "ft_factored_planes_int",
+                        "ft_factored_planes_real"]
+    assert rt.build_seconds > before  # three more kernels compiled, each by its tiny table
+
+
+def test_warm_up_compiles_the_factored_kernels():
+    """`fibertab devices --warm` covers factored tables too: afterwards one compiles nothing."""
+    rt = Runtime()
+    warm_up(rt, ["poulin1990"])
+    assert {k[1] for k in rt.compiled} >= {"ft_factored_planes_int", "ft_factored_planes_real",
+                                           "ft_factored_planes_big", "ft_factored_planes_cells"}
+    before, programs = rt.build_seconds, set(rt._programs)
+    for n in (12.0, 7.5, 400.0, 3.0):
+        tabulate(small_factored("poulin1990", {"d": 3.0, "h": 0.4, "exponent": n}), rt)
+    assert rt.build_seconds == before and set(rt._programs) == programs

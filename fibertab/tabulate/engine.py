@@ -5,8 +5,8 @@ and compiles every kernel ahead (``fibertab devices --warm``).
 
 Builds: a program depends on the model, the kernel kind and the precision only
 (:func:`fibertab.tabulate.build.program_defines`), and PoCL compiles each of its kernels on the
-first launch. So the first table of a kernel in a process first runs a table of 2⁴ cells through
-the same kernel: what that costs is the build (from PoCL's cache, ~0.05 s, or compiled, ~1 s),
+first launch. So the first table of a kernel in a process first runs a table of 2⁴ cells (a
+factored table: 2³ values) through the same kernel: what that costs is the build (from PoCL's cache, ~0.05 s, or compiled, ~1 s),
 counted in :attr:`Runtime.build_seconds`, and the table's own time is its tabulation."""
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from fibertab.tabulate.direct import DEFAULT_CHUNK, _tabulate_direct, evaluate_c
 from fibertab.tabulate.build import model_defines
 from fibertab.tabulate.fast import _MAX_TRIPLES, _tabulate_fast, fast_plan, fast_program_defines
 from fibertab.tabulate.opencl import Runtime, get_runtime
-from fibertab.tabulate.spec import PRECISIONS, QUANTITIES, Progress, TableSpec, Tabulated, make_spec
+from fibertab.tabulate.spec import (PRECISIONS, QUANTITIES, FactoredSpec, Progress, TableSpec, Tabulated,
+                                    make_factored_spec, make_spec)
 
 #: the tabulation kernels: "fast" (kernels/ft_tab.h, the default) and "direct" (ft_entry.h)
 KERNELS = ("fast", "direct")
@@ -52,7 +53,9 @@ def tabulate(
         if kernel != "fast":
             raise ParameterError("a factored table is tabulated by its own kernel (after the fast kernel's setup); "
                                  "drop kernel='direct'")
-        return tabulate_factored(spec, runtime, progress=progress, mirror=mirror)  # type: ignore[arg-type,return-value]
+        rt = runtime if runtime is not None else get_runtime()
+        _compile_factored(spec, rt)  # type: ignore[arg-type]
+        return tabulate_factored(spec, rt, progress=progress, mirror=mirror)  # type: ignore[arg-type,return-value]
     rt = runtime if runtime is not None else get_runtime()
     _compile(spec, rt, kernel)
     if kernel == "fast":
@@ -106,9 +109,32 @@ def _compile(spec: TableSpec, rt: Runtime, kernel: str) -> bool:
     return True
 
 
+def _compile_factored(spec: "FactoredSpec", rt: Runtime) -> bool:
+    """:func:`_compile` for a factored table: its kernel (kernels/ft_factored.h, an entry of the
+    fast kernels' main program) by a 2 × 2 × 2 (× 2) factored table through it, once per
+    runtime; banks1994's closed form runs none. True if it ran."""
+    from fibertab.tabulate.factored import factored_plan, tabulate_factored
+    from fibertab.tabulate.spec import make_factored_spec
+
+    model = spec.model_obj
+    if model.tile_segments == (0, 0):
+        return False
+    key = (spec.model, factored_plan(spec)[1], "float")
+    if key in rt.compiled:
+        return False
+    before, t0 = rt.build_seconds, time.perf_counter()
+    tabulate_factored(make_factored_spec(spec.model, spec.params, phi_l=2, phi_e=2, r_samples=2,
+                                         heights=2 if model.has_height and spec.fixed_height is None else None,
+                                         height=spec.fixed_height), rt)
+    rt.build_seconds = before + time.perf_counter() - t0
+    rt.compiled.add(key)
+    return True
+
+
 def _variants(model: Model) -> Iterator[Params]:
-    """Parameters that take each of a model's fast kernels (kernels/ft_tab.h FT_MAIN_ENTRY):
-    the shared nodes with each of the power's three ways, and the per-cell quadrature."""
+    """Parameters that take each of a model's fast kernels (kernels/ft_tab.h FT_MAIN_ENTRY, and
+    the factored tables' kernels/ft_factored.h FT_FACTORED_ENTRY): the shared nodes with each of
+    the power's three ways, and the per-cell quadrature."""
     for n in (20.0, 20.5, 200.5):  # int, real, big
         yield model.params_type(exponent=n)
     if model.tile_segments[0]:
@@ -117,8 +143,8 @@ def _variants(model: Model) -> Iterator[Params]:
 
 def warm_up(runtime: Runtime | None = None, models: list[str] | None = None) -> tuple[int, float]:
     """Build and compile every kernel of ``models`` (default: all) on the runtime's device, for
-    both precisions and both quantities' paths, so that later processes find them in PoCL's
-    cache (e.g. in a Dockerfile or at a worker's start). Returns (kernels compiled here, seconds)."""
+    both precisions and both quantities' paths, and the factored tables' kernels, so that later
+    processes find them in PoCL's cache (e.g. in a Dockerfile or at a worker's start). Returns (kernels compiled here, seconds)."""
     rt = runtime if runtime is not None else get_runtime()
     t0, done = time.perf_counter(), 0
     for name in models if models is not None else list(MODELS):
@@ -127,6 +153,7 @@ def warm_up(runtime: Runtime | None = None, models: list[str] | None = None) -> 
         for params in _variants(m):
             for precision in PRECISIONS:
                 done += _compile(make_spec(name, params, precision=precision), rt, "fast")
+            done += _compile_factored(make_factored_spec(name, params), rt)  # none for banks1994
         evaluate_cl(name, 0.1, 0.2, 0.3, 0.4, 0.5, runtime=rt)  # ft_evaluate
     return done, time.perf_counter() - t0
 
