@@ -29,6 +29,64 @@
 /* r samples per pass over a triple's nodes (private accumulators) */
 #define FT_R_BLOCK 16
 
+/* One node's terms w (1 − r_j s)^n into g[j] for the block's nj samples rj, up to the first
+ * past every lane's support (r s_min ≥ 1), the power's way `mode` a constant (ft_powx of
+ * fibertab.h, with the same values): the run-time switches of ft_pow_int (on n) and ft_pow_big
+ * (on its fit's terms) are taken once per node, outside the loop over r. Taken once per term,
+ * as ft_powx does, they made this kernel 1.6× slower (its loop body is one FMA and a few
+ * multiplies); unrolled per case, its first compile (once per device: PoCL caches it) takes
+ * 0.5 to 1.3 s longer on 2 shared cores. */
+#define FT_FAC_TERMS(pw)                                                                         \
+    for (int j = 0; j < nj; ++j) {                                                              \
+        const float r = rj[j];                                                                  \
+        if (r * s_min >= 1.0f)                                                                  \
+            break;                                                                              \
+        const ft_f x = r * s;                                                                   \
+        g[j] = ft_fma(w, (pw), g[j]);                                                           \
+    }
+#define FT_FAC_INT(k)                                                                            \
+    case k:                                                                                     \
+        FT_FAC_TERMS(ft_pow_k(ft_fac_base(a, x), k))                                            \
+        return;
+#define FT_FAC_INT8(k) FT_FAC_INT(k) FT_FAC_INT(k + 1) FT_FAC_INT(k + 2) FT_FAC_INT(k + 3) \
+    FT_FAC_INT(k + 4) FT_FAC_INT(k + 5) FT_FAC_INT(k + 6) FT_FAC_INT(k + 7)
+#define FT_FAC_INT64(k) FT_FAC_INT8(k) FT_FAC_INT8(k + 8) FT_FAC_INT8(k + 16) FT_FAC_INT8(k + 24) \
+    FT_FAC_INT8(k + 32) FT_FAC_INT8(k + 40) FT_FAC_INT8(k + 48) FT_FAC_INT8(k + 56)
+#define FT_FAC_BIG(k)                                                                            \
+    case k:                                                                                     \
+        FT_FAC_TERMS(x >= a->x_cut ? (ft_f)0.0f : ft_exp2_neg(a->n * x * ft_log1p_q(a, x, k)))  \
+        return;
+
+/* ft_pow_int's base: 1 − x, 0 below b_min */
+FT_INLINE ft_f ft_fac_base(const ft_args *a, ft_f x)
+{
+    ft_f q = 1.0f - x;
+    return q > a->b_min ? q : (ft_f)0.0f;
+}
+
+FT_INLINE void ft_fac_node(const ft_args *a, __global const float *rj, const ft_f s, const ft_f w,
+                           const float s_min, const int nj, ft_f *g, const int mode)
+{
+    if (mode == 0) {
+        switch (a->n_int) {
+            FT_FAC_INT64(0)
+            FT_FAC_INT64(64)
+            FT_FAC_INT(128)
+        }
+        return; /* ft_pow_int: 0 */
+    }
+    if (mode == 2) {
+        switch (a->log1p_n) {
+            FT_FAC_BIG(1) FT_FAC_BIG(2) FT_FAC_BIG(3) FT_FAC_BIG(4)
+            FT_FAC_BIG(5) FT_FAC_BIG(6) FT_FAC_BIG(7)
+        default:
+            FT_FAC_TERMS(x >= a->x_cut ? (ft_f)0.0f : ft_exp2_neg(a->n * x * ft_log1p_q(a, x, FT_LOG1P_N)))
+            return;
+        }
+    }
+    FT_FAC_TERMS(ft_powx(a, x)) /* the real way (no switch), or the block's */
+}
+
 /* FT_W consecutive φ_E (dimension 0: block of the row) of one (H, φ_L) row of triples
  * (dimension 1: row of this batch, triples t = row·n_pe + i_pe; the table's t0 + t at
  * (i_h, i_pl) = (tri_h, tri_pl)[t0 + t]): every plane into
@@ -95,12 +153,7 @@ FT_INLINE void ft_factored_main(__global const int *tri_h, __global const int *t
                 if (rs[j0] * s_min >= 1.0f)
                     break;
                 const ft_f s = ft_loadg(s2 + k * n_pe), w = ft_loadg(wt + k * n_pe);
-                for (int j = 0; j < nj; ++j) {
-                    const float r = rs[j0 + j];
-                    if (r * s_min >= 1.0f)
-                        break;
-                    g[j] = ft_fma(w, ft_powx(&a, r * s), g[j]);
-                }
+                ft_fac_node(&a, rs + j0, s, w, s_min, nj, g, mode >= 0 ? mode : a.mode);
             }
         } else {
             /* the direct quadrature of (3.6) with the lobe (1 − r sin²u)^n: x0 = 0, 2A = r */

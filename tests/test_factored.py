@@ -163,6 +163,20 @@ def test_kernel_matches_the_reference(model, params, mode, runtime):
                                                f"L2 {np.sqrt((err_g ** 2).mean()):.3g}")
 
 
+@pytest.mark.parametrize("params,mode", [({}, "shared"), ({"exponent": 2.0}, "per_cell")])
+def test_kernel_r_samples_past_one_block(params, mode, runtime):
+    """More r samples than the kernel's private accumulators hold (FT_R_BLOCK = 16, so a
+    second pass over the nodes): every plane still matches the float64 factors."""
+    from fibertab.tabulate.factored import tabulate_factored
+
+    spec = make_factored_spec("hast2006", params, phi_l=6, phi_e=8, heights=3, r_samples=37)
+    got = tabulate_factored(spec, runtime).values.astype(np.float64)
+    want = reference_factors(spec)
+    err_g = np.abs(got[:, :, 1:] - want[:, :, 1:]) / np.maximum(1.0, np.abs(want[:, :, 1:]))
+    assert np.abs(got[:, :, 0] - want[:, :, 0]).max() <= KERNEL_TOL_D
+    assert err_g.max() <= KERNEL_TOL_G[mode], f"Ĝ: L∞ {err_g.max():.3g} at {np.unravel_index(np.argmax(err_g), err_g.shape)}"
+
+
 def test_kernel_mirror_is_the_full_computation(runtime):
     """With the B → −B mirror (φ_L > 0 computed, the rest written reversed) the factors are those
     computed everywhere, and exactly even in (φ_L, φ_E) together."""
