@@ -26,8 +26,9 @@
 #define FT_FACTORED_H
 #if defined(FT_FAST) && !defined(FT_SETUP_ONLY) && FT_N_ARCS
 
-/* r samples per pass over a triple's nodes (private accumulators) */
-#define FT_R_BLOCK 16
+/* r samples per pass over a triple's nodes (private accumulators): the factored default's 30
+ * and the 64 MB table's 20 in one pass (16 at a time cost the 20-sample table 20 % more) */
+#define FT_R_BLOCK 32
 
 /* One node's terms w (1 − r_j s)^n into g[j] for the block's nj samples rj, up to the first
  * past every lane's support (r s_min ≥ 1), the power's way `mode` a constant (ft_powx of

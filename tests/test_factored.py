@@ -165,11 +165,11 @@ def test_kernel_matches_the_reference(model, params, mode, runtime):
 
 @pytest.mark.parametrize("params,mode", [({}, "shared"), ({"exponent": 2.0}, "per_cell")])
 def test_kernel_r_samples_past_one_block(params, mode, runtime):
-    """More r samples than the kernel's private accumulators hold (FT_R_BLOCK = 16, so a
+    """More r samples than the kernel's private accumulators hold (FT_R_BLOCK = 32, so a
     second pass over the nodes): every plane still matches the float64 factors."""
     from fibertab.tabulate.factored import tabulate_factored
 
-    spec = make_factored_spec("hast2006", params, phi_l=6, phi_e=8, heights=3, r_samples=37)
+    spec = make_factored_spec("hast2006", params, phi_l=6, phi_e=8, heights=3, r_samples=41)
     got = tabulate_factored(spec, runtime).values.astype(np.float64)
     want = reference_factors(spec)
     err_g = np.abs(got[:, :, 1:] - want[:, :, 1:]) / np.maximum(1.0, np.abs(want[:, :, 1:]))
