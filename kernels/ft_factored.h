@@ -26,11 +26,13 @@
 #define FT_FACTORED_H
 #if defined(FT_FAST) && !defined(FT_SETUP_ONLY) && FT_N_ARCS
 
-/* r samples per pass over a triple's nodes (private accumulators): the factored default's 30
- * and the 64 MB table's 20 in one pass (16 at a time cost the 20-sample table 20 % more) */
-#define FT_R_BLOCK 32
+/* FT_R_BLOCK (fibertab/tabulate/layout.py R_BLOCK): r samples per pass over a triple's nodes
+ * (private accumulators). The host pads rs with FT_R_BLOCK samples of 1e30 past the last, so
+ * that the shared-node loop over a block has that constant length (10 % faster than stopping
+ * at the block's own count): a padded r is past every support but where s_min = 0, and a
+ * padded term is never stored. */
 
-/* One node's terms w (1 − r_j s)^n into g[j] for the block's nj samples rj, up to the first
+/* One node's terms w (1 − r_j s)^n into g[j] for nj samples rj, up to the first
  * past every lane's support (r s_min ≥ 1), the power's way `mode` a constant (ft_powx of
  * fibertab.h, with the same values): the run-time switches of ft_pow_int (on n) and ft_pow_big
  * (on its fit's terms) are taken once per node, outside the loop over r. Taken once per term,
@@ -154,7 +156,7 @@ FT_INLINE void ft_factored_main(__global const int *tri_h, __global const int *t
                 if (rs[j0] * s_min >= 1.0f)
                     break;
                 const ft_f s = ft_loadg(s2 + k * n_pe), w = ft_loadg(wt + k * n_pe);
-                ft_fac_node(&a, rs + j0, s, w, s_min, nj, g, mode >= 0 ? mode : a.mode);
+                ft_fac_node(&a, rs + j0, s, w, s_min, FT_R_BLOCK, g, mode >= 0 ? mode : a.mode);
             }
         } else {
             /* the direct quadrature of (3.6) with the lobe (1 − r sin²u)^n: x0 = 0, 2A = r */

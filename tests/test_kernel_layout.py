@@ -17,7 +17,7 @@ from fibertab.tabulate.opencl import kernel_dir
 
 SOURCES = sorted(kernel_dir().glob("*.cl")) + sorted(kernel_dir().glob("*.h"))
 #: the defines the host owns (layout.py and Model.tile_segments / tile_occluders)
-OWNED = re.compile(r"#\s*define\s+(FT_(?:A|P|H)_\w+|FT_A_LEN|FT_PAIR|FT_HDR|FT_N_ARCS|FT_N_FLOORS|FT_MAX_OCC)\b")
+OWNED = re.compile(r"#\s*define\s+(FT_(?:A|P|H)_\w+|FT_A_LEN|FT_PAIR|FT_HDR|FT_N_ARCS|FT_N_FLOORS|FT_MAX_OCC|FT_R_BLOCK)\b")
 
 
 @pytest.mark.parametrize("path", SOURCES, ids=lambda p: p.name)

@@ -140,14 +140,15 @@ def fast_program_defines(model: Model, kind: str = "main", precision: str = "flo
 def _fast_program_defines(model: Model, kind: str, precision: str, rule: SharedNodes = SHARED_NODES) -> dict[str, object]:
     """:func:`fibertab.tabulate.build.model_defines` and the fixed power polynomials, the layouts
     of the pair data and the triple header, the shared nodes' Gauss–Legendre rule and growth, the
-    node slots' capacity (enough for every exponent up to 1e5) and the output's pixel type."""
+    node slots' capacity (enough for every exponent up to 1e5), the output's pixel type and the
+    factored kernel's r samples per pass (kernels/ft_factored.h)."""
     n_arcs, n_floors = model.tile_segments
     x, w = np.polynomial.legendre.leggauss(rule.nodes)
     defines = {**model_defines(model), "FT_FAST": 1, **_fixed_polynomials(), **layout.PAIR.defines(),
                **layout.header(n_arcs).defines(),
                "FT_Q_M": rule.nodes, "FT_Q_X": c_floats(x), "FT_Q_WT": c_floats(w),
                "FT_Q_G": f"{rule.growth:.9e}f", "FT_K_CAP": max(1, rule.slots(MAX_EXPONENT, n_arcs, n_floors)),
-               "FT_OUT_HALF": int(precision == "half")}
+               "FT_OUT_HALF": int(precision == "half"), "FT_R_BLOCK": layout.R_BLOCK}
     if kind == "setup":
         defines["FT_SETUP_ONLY"] = 1
     return defines

@@ -64,6 +64,11 @@ class Layout:
 #: nodes and piece boundaries the argument block can hold for the per-cell quadrature rule
 RULE_NODES_CAP = 8
 RULE_BREAKS_CAP = 4
+#: r samples per pass over a triple's nodes in the factored kernel (kernels/ft_factored.h
+#: FT_R_BLOCK, its private accumulators): the factored default's 30 and the 64 MB table's 20 in
+#: one pass (16 at a time cost the 20-sample table 20 %); the host pads the r samples by as many
+#: (fibertab/tabulate/factored.py), so that the loop over them has this constant length
+R_BLOCK = 32
 #: coefficients of the fast kernels' log2(1 − x)/x polynomial (n > 128; fitted per n)
 LOG1P_TERMS = 8
 
