@@ -143,10 +143,12 @@ def _sections(text: str) -> tuple[list[str], dict[str, list[str]]]:
     return head, sections
 
 
-def section(title: str, script: str, args: list[str], text: str) -> list[str]:
+def section(title: str, script: str, args: list[str], text: str, rerun: bool = False) -> list[str]:
     print(f"running {script} ...", file=sys.stderr)
     result = run(script, *args)
-    return [f"## {title}", "", text, "", f"`python bench/{' '.join([script, *args])}`", ""] + as_markdown(result) + [""]
+    note = ([f"*Rerun on its own on {time.strftime('%Y-%m-%d %H:%M')} (`python bench/write_benchmarks.py --only "
+             f"{script}`), after the run the header names.*", ""] if rerun else [])
+    return [f"## {title}", "", text, "", *note, f"`python bench/{' '.join([script, *args])}`", ""] + as_markdown(result) + [""]
 
 
 def main() -> None:
@@ -154,10 +156,12 @@ def main() -> None:
         scripts = set(sys.argv[2:])
         path = ROOT / "BENCHMARKS.md"
         head, old = _sections(path.read_text() if path.exists() else "# Benchmarks\n")
-        out = list(head)
+        whole = "from that one run."
+        out = [line.replace(whole, "from that one run, but for the sections marked as rerun on their own.")
+               for line in head]
         for title, (script, *args), text in SECTIONS:
             if script in scripts:
-                out += section(title, script, args, text)
+                out += section(title, script, args, text, rerun=True)
             elif title in old:
                 out += old[title]
         path.write_text("\n".join(out).rstrip() + "\n")
