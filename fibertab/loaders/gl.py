@@ -131,6 +131,15 @@ def limits(ctx: Any) -> dict[str, int]:
             "max_texture_units": int(info.get("GL_MAX_COMBINED_TEXTURE_IMAGE_UNITS", 48))}
 
 
+def _texel_dtype(table: Any, dtype: str) -> str:
+    """The texel type of an upload: ``dtype``, or with "auto" the table's own pixel type."""
+    if dtype == "auto":
+        dtype = "f2" if table.meta.get("pixel_type") == "float16" else "f4"
+    if dtype not in DTYPES:
+        raise ParameterError(f"unknown texel type {dtype!r}; choose one of: auto, {', '.join(DTYPES)}")
+    return dtype
+
+
 def _spare_units(ctx: Any) -> tuple[int, int]:
     """The two texture units that the other kind's samplers point at (the context's last two)."""
     n = limits(ctx)["max_texture_units"]
@@ -183,11 +192,7 @@ class GLTable:
                  dtype: str = "auto") -> None:
         lim = limits(ctx)
         self.ctx = ctx
-        if dtype == "auto":
-            dtype = "f2" if table.meta.get("pixel_type") == "float16" else "f4"
-        if dtype not in DTYPES:
-            raise ParameterError(f"unknown texel type {dtype!r}; choose one of: auto, {', '.join(DTYPES)}")
-        self.dtype = dtype
+        self.dtype = dtype = _texel_dtype(table, dtype)
         data = np.ascontiguousarray(table.data, dtype=np.float32)
         dims = data.shape[:-1]
         if len(dims) not in (4, 5):
@@ -296,11 +301,7 @@ class GLFactoredTable:
                                  "include does not hold; upload the table as loaded")
         lim = limits(ctx)
         self.ctx = ctx
-        if dtype == "auto":
-            dtype = "f2" if table.meta.get("pixel_type") == "float16" else "f4"
-        if dtype not in DTYPES:
-            raise ParameterError(f"unknown texel type {dtype!r}; choose one of: auto, {', '.join(DTYPES)}")
-        self.dtype = dtype
+        self.dtype = dtype = _texel_dtype(table, dtype)
         vals = np.asarray(table.values, dtype=np.float32)
         if vals.ndim == 3:  # a 4-D table: one height
             vals = vals[:, :, None, :]

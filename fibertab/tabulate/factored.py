@@ -123,7 +123,7 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
     import pyopencl as cl
 
     from fibertab.errors import KernelError
-    from fibertab.tabulate.opencl import get_runtime
+    from fibertab.tabulate.opencl import Buffers, get_runtime
 
     model = spec.model_obj
     shape = spec.storage_shape
@@ -156,18 +156,8 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
     n_tri = H.size
     f32 = np.float32
     r = spec.axis(R_AXIS).samples
-    mf = cl.mem_flags
-    bufs: list = []
-
-    def buf(array: NDArray, flags: int = mf.READ_ONLY) -> "cl.Buffer":
-        b = cl.Buffer(rt.ctx, flags | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(array))
-        bufs.append(b)
-        return b
-
-    def scratch(nbytes: int) -> "cl.Buffer":
-        b = cl.Buffer(rt.ctx, mf.READ_WRITE, size=max(int(nbytes), 4))
-        bufs.append(b)
-        return b
+    bufs = Buffers(rt.ctx)
+    buf, scratch = bufs.input, bufs.scratch
 
     out = np.zeros(shape, dtype=np.float32)
     try:
@@ -220,6 +210,5 @@ def tabulate_factored(spec: FactoredSpec, runtime: Any = None, *, progress: Any 
         raise KernelError(f"the {model.name} factored tabulation kernel failed on {rt.info.name}: {exc}") from None
     finally:
         rt.queue.finish()
-        for b in bufs:
-            b.release()
+        bufs.release()
     return FactoredTabulated(spec, out.astype(spec.dtype, copy=False), rt.info.name)

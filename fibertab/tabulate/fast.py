@@ -16,7 +16,7 @@ from fibertab.models.base import Model, Params
 from fibertab.tabulate._pages import _can_populate_late, _populate, output_array
 from fibertab.tabulate import layout
 from fibertab.tabulate.build import kernel_args, model_defines
-from fibertab.tabulate.opencl import Runtime, c_floats
+from fibertab.tabulate.opencl import Buffers, Runtime, c_floats
 from fibertab.tabulate.spec import Progress, TableSpec, Tabulated
 
 
@@ -301,17 +301,8 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
     out = {c: output_array(spec.cells, spec.dtype, populate=not late) for c in spec.channels}
     mf = cl.mem_flags
     f32 = np.float32
-    bufs: list = []
-
-    def buf(array: NDArray, flags: int = mf.READ_ONLY) -> "cl.Buffer":
-        b = cl.Buffer(rt.ctx, flags | mf.COPY_HOST_PTR, hostbuf=np.ascontiguousarray(array))
-        bufs.append(b)
-        return b
-
-    def scratch(nbytes: int) -> "cl.Buffer":
-        b = cl.Buffer(rt.ctx, mf.READ_WRITE, size=max(int(nbytes), 4))
-        bufs.append(b)
-        return b
+    bufs = Buffers(rt.ctx)
+    buf, scratch = bufs.input, bufs.scratch
 
     ph_l = spec.axis("phi_l").samples.astype(f32)
     ph_e = spec.axis("phi_e").samples.astype(f32)
@@ -390,7 +381,8 @@ def _tabulate_fast(spec: TableSpec, rt: Runtime, chunk: int | None, progress: Pr
         raise KernelError(f"the {model.name} tabulation kernel failed on {rt.info.name}: {exc}") from None
     finally:
         rt.queue.finish()
-        for b in bufs + outs:
+        bufs.release()
+        for b in outs:
             b.release()
     shape = spec.image_shape
     return Tabulated(spec, {c: v.reshape(shape) for c, v in out.items()}, rt.info.name)

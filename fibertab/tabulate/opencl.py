@@ -21,7 +21,7 @@ from fibertab.errors import DeviceError, KernelError
 if TYPE_CHECKING:  # pragma: no cover
     import pyopencl as cl
 
-__all__ = ["DeviceInfo", "Runtime", "c_floats", "kernel_dir", "list_devices", "select_device"]
+__all__ = ["Buffers", "DeviceInfo", "Runtime", "c_floats", "kernel_dir", "list_devices", "select_device"]
 
 #: floats per work item on CPU devices that state no preferred width (PoCL vectorises floatN
 #: arithmetic and built-ins; it prefers 16 on AVX-512 machines)
@@ -142,6 +142,37 @@ def select_device(spec: str | None = None) -> tuple[DeviceInfo, Any]:
 def c_floats(values) -> str:
     """An OpenCL C initialiser ``{1.000000000e+00f,...}`` of float constants, for a -D option."""
     return "{" + ",".join(f"{float(v):.9e}f" for v in values) + "}"
+
+
+class Buffers:
+    """The device buffers of one tabulation, released together: inputs copied from host arrays
+    and scratch space."""
+
+    def __init__(self, ctx: Any) -> None:
+        self.ctx = ctx
+        self._held: list[Any] = []
+
+    def input(self, array: Any) -> Any:
+        """A read-only buffer holding a copy of ``array``."""
+        import numpy as np
+
+        cl = _cl()
+        b = cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                      hostbuf=np.ascontiguousarray(array))
+        self._held.append(b)
+        return b
+
+    def scratch(self, nbytes: int) -> Any:
+        """A read-write buffer of ``nbytes`` (at least 4)."""
+        cl = _cl()
+        b = cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, size=max(int(nbytes), 4))
+        self._held.append(b)
+        return b
+
+    def release(self) -> None:
+        for b in self._held:
+            b.release()
+        self._held.clear()
 
 
 class Runtime:

@@ -256,7 +256,6 @@ def run_sweep(jobs: Sequence[Job], folder: str | os.PathLike[str], engine: Engin
     manifest row as it is appended, ``on_cells(n)`` as cells are finished.
     """
     from fibertab.io import exrio
-    from fibertab.tabulate import Tabulated
 
     distributed = _distributed()
     folder = Path(folder)
