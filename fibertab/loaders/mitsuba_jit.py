@@ -69,13 +69,18 @@ class JitTable:
 
     # --- the sampler ---------------------------------------------------------------------
 
+    @property
+    def sampling_table(self) -> Any:
+        """The table whose sampler and albedo the JIT sampler uploads (a factored table's dense grid)."""
+        return self.table
+
     def sampler(self, mode: str) -> dict[str, Any]:
         if mode not in self.samplers:
             from fibertab.loaders.shading import INV_PI, raw_albedo
 
             mi = self.mi
-            ls = self.table.sampler(mode)
-            raw = raw_albedo(self.table, mode).reshape(-1, 2)
+            ls = self.sampling_table.sampler(mode)
+            raw = raw_albedo(self.sampling_table, mode).reshape(-1, 2)
             f32 = np.float32
             self.samplers[mode] = {
                 "cdf": mi.Float(ls.cdf.ravel()), "total": mi.Float(ls.total.astype(f32)),
@@ -266,32 +271,15 @@ class FactoredJitTable(JitTable):
         return self._grid_table
 
     @property
+    def sampling_table(self) -> Any:
+        return self.grid
+
+    @property
     def s(self) -> Any:  # type: ignore[override]
         if self._s is None:
             flat = np.ascontiguousarray(self.grid.data, dtype=np.float32).reshape(-1, 2)
             self._s = self.mi.Float(np.ascontiguousarray(flat[:, 1]))
         return self._s
-
-    def sampler(self, mode: str) -> dict[str, Any]:
-        if mode not in self.samplers:
-            from fibertab.loaders.shading import INV_PI, raw_albedo
-
-            mi = self.mi
-            ls = self.grid.sampler(mode)
-            raw = raw_albedo(self.grid, mode).reshape(-1, 2)
-            f32 = np.float32
-            self.samplers[mode] = {
-                "cdf": mi.Float(ls.cdf.ravel()), "total": mi.Float(ls.total.astype(f32)),
-                "a_d": mi.Float((raw[:, 0] * INV_PI).astype(f32)), "a_s": mi.Float(raw[:, 1].astype(f32)),
-                "outer": [self._axis(s) for s in ls.outer_samples], "strides": ls.outer_strides,
-                "data_strides": ls.data_strides, "inner_strides": ls.inner_strides,
-                "nodes_a": mi.Float(ls.nodes_a.astype(f32)), "nodes_b": mi.Float(ls.nodes_b.astype(f32)),
-                "sin_a": mi.Float(ls.sin_a.astype(f32)),
-                "sample_a": mi.UInt32(ls.sample_a.astype(np.uint32)), "sample_b": mi.UInt32(ls.sample_b.astype(np.uint32)),
-                "factor_a": mi.Float(ls.factor_a.astype(f32)), "factor_b": mi.Float(ls.factor_b.astype(f32)),
-                "na": ls.cells[0], "nb": ls.cells[1],
-            }
-        return self.samplers[mode]
 
     def _index(self, k: int, x: Any) -> Any:
         dr = self.dr
