@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from fibertab.axes import HEIGHT_AXIS, R_AXIS, WARPS, Axis, evenly_warped
-from fibertab.io.schema import (FACTORED_FORMAT_VERSION, check_head, FORMAT_NAME, FRAME, KIND_CHECKS, MAX_AXIS_SAMPLES, MAX_CELLS,
+from fibertab.io.schema import (FACTORED_FORMAT_VERSION, check_head, model_json, FORMAT_NAME, FRAME, KIND_CHECKS, MAX_AXIS_SAMPLES, MAX_CELLS,
                                 MIN_AXIS_SAMPLES, QUANTITY_DEFINITIONS, _integer, _need,
                                 _number, _shown, created)
 from fibertab.models.base import SQRT3
@@ -51,13 +51,7 @@ def build_factored(spec: Any, device: str, generator_version: str) -> dict[str, 
         "format": FORMAT_NAME,
         "format_version": FACTORED_FORMAT_VERSION,
         "kind": "factored",
-        "model": {
-            "name": model.name,
-            "title": model.title,
-            "reference": model.citation,
-            "specification": "MODEL.md of the fibertab project",
-            "parameters": spec.params.as_dict(),
-        },
+        "model": model_json(model, spec),
         "fixed": ({HEIGHT_AXIS: spec.fixed_height} if spec.fixed_height is not None else {}),
         "quantity": spec.quantity,
         "quantity_definition": QUANTITY_DEFINITIONS[spec.quantity],

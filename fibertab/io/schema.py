@@ -119,6 +119,12 @@ def created() -> datetime:
         raise ParameterError(f"SOURCE_DATE_EPOCH must be a whole number of seconds since 1970; got {raw!r}") from None
 
 
+def model_json(model: Any, spec: Any) -> dict[str, Any]:
+    """The document's "model" object, the same for every kind: the model and its parameters."""
+    return {"name": model.name, "title": model.title, "reference": model.citation,
+            "specification": "MODEL.md of the fibertab project", "parameters": spec.params.as_dict()}
+
+
 def build(spec: Any, device: str, generator_version: str, precision_name: str,
           width: int, height: int) -> dict[str, Any]:
     """The JSON document for a tabulated :class:`~fibertab.tabulate.TableSpec`."""
@@ -127,13 +133,7 @@ def build(spec: Any, device: str, generator_version: str, precision_name: str,
     doc: dict[str, Any] = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
-        "model": {
-            "name": model.name,
-            "title": model.title,
-            "reference": model.citation,
-            "specification": "MODEL.md of the fibertab project",
-            "parameters": spec.params.as_dict(),
-        },
+        "model": model_json(model, spec),
         "fixed": ({HEIGHT_AXIS: spec.fixed_height} if spec.fixed_height is not None else {}),
         "quantity": spec.quantity,
         "quantity_definition": QUANTITY_DEFINITIONS[spec.quantity],
